@@ -1,0 +1,1 @@
+"""One module per ``gcs`` subcommand, each with ``add_parser(subparsers)``."""
