@@ -1,0 +1,78 @@
+"""Flags shared by the subcommands that read a site and a configuration (DESIGN.md §3)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from ..config import PlanConfig, load_config
+from ..errors import ConfigError
+
+#: flag → (section, key, type, help); flags override the TOML file, which overrides the defaults
+PLAN_FLAGS: tuple[tuple[str, str | None, str, type, str], ...] = (
+    ("--seed", None, "seed", int, "seed of every random step (default 0)"),
+    ("--cell", "grid", "cell_m", float, "cube edge Δl in metres (default 20)"),
+    ("--alt-min", "grid", "alt_min_m", float, "lowest cruise altitude above home, metres (default 120)"),
+    ("--alt-max", "grid", "alt_max_m", float, "highest cruise altitude above home, metres (default 180)"),
+    ("--clearance", "grid", "clearance_m", float, "distance kept from obstacles, metres (default 10)"),
+    ("--radius", "radio", "radius_m", float, "swarm coverage radius r_s in metres (default: from the link model)"),
+    ("--threshold", "deploy", "threshold", float, "required coverage rate Υ_Th, 0-1 (default 0.9)"),
+    ("--hps", "deploy", "hps", int, "use exactly N hovering points (default: the fewest reaching Υ_Th)"),
+    ("--max-hps", "deploy", "max_hps", int, "largest number of HPs tried (default 20)"),
+    ("--hp-method", "deploy", "method", str, "HP selection: kmeans (the paper's), greedy, exact"),
+    ("--users", "deploy", "users", int, "generate N GUs (seeded Poisson point process) when the site has none"),
+)
+
+
+def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
+    """Add ``--config`` and the per-parameter flags to a subparser."""
+    p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (flags override it)")
+    for flag, _section, key, kind, text in flags:
+        p.add_argument(flag, dest=f"cfg_{key}", type=kind, default=None, help=text,
+                       metavar=key.split("_")[-1].upper() if kind is not str else "NAME")
+    p.add_argument("--home", metavar="LAT,LON", type=parse_latlon, default=None,
+                   help="home (launch) point when the site has no 'home' feature")
+
+
+def parse_latlon(text: str) -> tuple[float, float]:
+    """``"35.5,139.7"`` → (35.5, 139.7); argparse type for ``--home``."""
+    try:
+        lat_s, lon_s = text.split(",")
+        lat, lon = float(lat_s), float(lon_s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees (e.g. 35.53,139.70), got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise argparse.ArgumentTypeError(f"{text!r} is out of range: latitude -90..90, longitude -180..180")
+    return lat, lon
+
+
+def config_from_args(args: argparse.Namespace, flags=PLAN_FLAGS) -> PlanConfig:
+    """Defaults < ``--config`` file < flags."""
+    overrides: dict[str, Any] = {}
+    for flag, section, key, _kind, _text in flags:
+        value = getattr(args, f"cfg_{key}", None)
+        if value is None:
+            continue
+        if section is None:
+            overrides[key] = value
+        else:
+            overrides.setdefault(section, {})[key] = value
+    try:
+        return load_config(getattr(args, "config", None), overrides)
+    except ConfigError as exc:
+        # name the flag rather than the key when the flag was the source
+        raise ConfigError(_flagify(str(exc), flags)) from None
+
+
+def _flagify(message: str, flags) -> str:
+    """Mention the flag beside the config key an error names (``grid.cell_m (--cell) = -1 ...``)."""
+    for flag, section, key, _kind, _text in flags:
+        dotted = f"{section}.{key}" if section else key
+        if message.startswith(dotted + " "):
+            return f"{dotted} ({flag}){message[len(dotted):]}"
+    return message
+
+
+def is_tty() -> bool:
+    return sys.stderr.isatty()

@@ -1,0 +1,75 @@
+"""``gcs site SITE``: validate a site and print its summary."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ._common import add_config_flags, config_from_args
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("site", help="validate a site GeoJSON and print a summary",
+                       description="Validate a site (DESIGN.md §2) and print area, users, obstacles, "
+                                   "no-fly zones, the grid at the configured Δl and the derived radii.")
+    p.add_argument("site", metavar="SITE.geojson", help="the site file")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_config_flags(p)
+    p.set_defaults(func=run)
+
+
+def site_summary(site, cfg) -> dict:
+    """The figures ``gcs site`` prints, as a dict (units in the keys)."""
+    from ..grid import estimate_grid_bytes, grid_dimensions
+    from ..radio import link_budget
+
+    tallest = max(site.obstacles, key=lambda o: o.height_m, default=None)
+    nx, ny, nz = grid_dimensions(site, cfg.grid)
+    budget = link_budget(cfg.radio)
+    return {
+        "site": site.source,
+        "home": {"lat": site.home_lat, "lon": site.home_lon},
+        "area_km2": round(site.area.area / 1e6, 6),
+        "users": int(len(site.users)),
+        "obstacles": len(site.obstacles),
+        "tallest_obstacle": None if tallest is None else
+        {"feature": tallest.index, "name": tallest.name, "height_m": tallest.height_m},
+        "nofly_zones": len(site.nofly),
+        "grid": {"cell_m": cfg.grid.cell_m, "shape": [nx, ny, nz],
+                 "alt_min_m": cfg.grid.alt_min_m, "alt_max_m": cfg.grid.alt_max_m,
+                 "memory_mib": round(estimate_grid_bytes(nx, ny, nz) / 2**20, 3)},
+        "radio": {"altitude_m": budget.altitude_m, "a2a_range_m": round(budget.a2a_range_m, 3),
+                  "tail_radius_m": round(budget.tail_radius_m, 3),
+                  "swarm_radius_m": round(budget.swarm_radius_m, 3), "radius_overridden": budget.overridden},
+        "warnings": list(site.warnings),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..site import load_site
+
+    cfg = config_from_args(args)
+    site = load_site(args.site, home=args.home, users=cfg.deploy.users, seed=cfg.seed)
+    s = site_summary(site, cfg)
+    if args.json:
+        print(json.dumps(s, indent=2))
+        return 0
+    for w in s["warnings"]:
+        print(f"warning: {w}")
+    t = s["tallest_obstacle"]
+    g, r = s["grid"], s["radio"]
+    lines = [
+        f"site          {s['site']}",
+        f"home          {s['home']['lat']:.7f}, {s['home']['lon']:.7f}",
+        f"area          {s['area_km2']:.3f} km²",
+        f"users (GUs)   {s['users']}",
+        f"obstacles     {s['obstacles']}" + ("" if t is None else
+                                             f" (tallest: feature {t['feature']}, {t['height_m']:.1f} m)"),
+        f"no-fly zones  {s['nofly_zones']}",
+        f"grid          {g['shape'][0]} × {g['shape'][1]} × {g['shape'][2]} cubes of {g['cell_m']:g} m, "
+        f"band {g['alt_min_m']:g}–{g['alt_max_m']:g} m, {g['memory_mib']:.1f} MiB",
+        f"radio at h={r['altitude_m']:g} m  r_ij {r['a2a_range_m']:.1f} m, r_j {r['tail_radius_m']:.1f} m, "
+        f"r_s {r['swarm_radius_m']:.1f} m" + (" (--radius)" if r["radius_overridden"] else ""),
+    ]
+    print("\n".join(lines))
+    return 0
