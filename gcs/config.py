@@ -39,13 +39,23 @@ class GridConfig:
 
 @dataclass(frozen=True)
 class RadioConfig:
-    """Radio link model, eq. (4)-(13).
+    """Radio link model, eq. (4)-(13) (see :mod:`gcs.radio`).
 
-    A2A (eq. 5-8): log-distance path loss at 2.4 GHz, free-space exponent,
-    20 dBm transmit power and a -60 dBm receive threshold give r_ij ≈ 99.5 m.
-    A2G (eq. 9-13): a GU transmitting 20 dBm over a 1 MHz channel with
-    β0 = -60 dB and thermal noise -174 dBm/Hz; the rate threshold R_Th is
-    chosen so that r_s = r_j + r_ij = 500 m at h = 150 m (the paper's value).
+    The paper gives r_s = 500 m but not the link parameters; the defaults are
+    textbook values, with R_Th chosen to land on the paper's radius:
+
+    * A2A (eq. 5-8): carrier f_c = 2.4 GHz (ISM band), free-space path-loss
+      exponent a = 2 (Friis), P_C,T = 20 dBm (100 mW, the 2.4 GHz ISM EIRP
+      limit of ETSI EN 300 328), isotropic antennas G_t = G_r = 0 dBi and a
+      receive threshold P_0 = -60 dBm: an 80 dB budget, so
+      r_ij = v_c/(4π f_c)·10^(80/20) ≈ 99.40 m.
+    * A2G (eq. 9-13): GU power P_m,j = 20 dBm, reference channel gain
+      β0 = -60 dB at 1 m (the value common in the UAV-communication
+      literature), B = 1 MHz, η = -174 dBm/Hz (thermal noise kT at 290 K):
+      P·β0/(B·η) = 10^7.4 at 1 m.  R_Th = 7.11 Mbit/s (7.11 bit/s/Hz) gives
+      d_jm ≈ 427.97 m, r_j = sqrt(d_jm² − 150²) ≈ 400.82 m at h = 150 m and
+      r_s = r_j + r_ij ≈ 500.2 m: the paper's 500 m within 0.05 %.
+      (The exact solution is R_Th ≈ 7.1114 Mbit/s.)
     """
 
     tx_power_dbm: float = _spec(20.0, lo=-50.0, hi=60.0, doc="P_C,T: UAV transmit power (dBm)")
@@ -58,7 +68,7 @@ class RadioConfig:
     beta0_db: float = _spec(-60.0, lo=-200.0, hi=0.0, doc="β0: channel gain at 1 m (dB)")
     bandwidth_hz: float = _spec(1e6, lo=1.0, hi=1e11, doc="B: channel bandwidth (Hz)")
     noise_dbm_hz: float = _spec(-174.0, lo=-250.0, hi=0.0, doc="η: noise power density (dBm/Hz)")
-    rate_threshold_bps: float = _spec(7.1e6, lo=1.0, hi=1e12, doc="R_Th: minimum A2G rate (bit/s)")
+    rate_threshold_bps: float = _spec(7.11e6, lo=1.0, hi=1e12, doc="R_Th: minimum A2G rate (bit/s)")
     altitude_m: float = _spec(150.0, lo=0.0, hi=10000.0, doc="h: swarm altitude for the coverage radius (m)")
     radius_m: float | None = _spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True,
                                    doc="r_s override (m); derived from the link model when unset")
@@ -76,11 +86,20 @@ class DeployConfig:
     max_iter: int = _spec(300, lo=1, hi=100000, doc="K-means iteration cap MAX_eps")
     users: int | None = _spec(None, lo=1, hi=1000000, optional=True,
                               doc="generate this many GUs (Poisson point process) when the site has none")
+    search_radius_m: float | None = _spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True,
+                                          doc="how far a blocked K-means HP may be moved (m; default r_s)")
+    time_limit_s: float = _spec(10.0, lo=0.0, hi=86400.0, lo_open=True,
+                                doc="time limit of each exact (MILP) HP programme (s)")
 
 
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    """Trajectory planning (Algorithm 2, QLUTP)."""
+    """Trajectory planning (Algorithm 2, QLUTP).
+
+    ``alpha``, ``gamma`` and the ε fields drive the paper's methods ("qlearning":
+    constant ε; "qlutp": ε(ep) = max(ε_min, ε_start·decay^ep)).  The ``star_*``
+    fields drive our convergent variant "qlutp*" (see gcs/trajectory/qlearning.py).
+    """
 
     planner: str = _spec("qlutp", choices=("qlutp", "exact"), doc="route planner")
     method: str = _spec("qlutp*", choices=("qlearning", "qlutp", "qlutp*"), doc="Q-learning variant")
@@ -88,7 +107,70 @@ class TrajectoryConfig:
     gamma: float = _spec(0.6, lo=0.0, hi=1.0, doc="γ: discount factor")
     episodes: int = _spec(40, lo=1, hi=10000000, doc="episode budget per leg")
     epsilon: float = _spec(0.1, lo=0.0, hi=1.0, doc="ε of constant ε-greedy (qlearning)")
+    epsilon_start: float = _spec(0.5, lo=0.0, hi=1.0, doc="ε(0) of the decaying ε(ep)-greedy (qlutp)")
+    epsilon_decay: float = _spec(0.9, lo=0.0, hi=1.0, doc="ε(ep) = max(ε_min, ε_start·decay^ep) (qlutp)")
+    epsilon_min: float = _spec(0.01, lo=0.0, hi=1.0, doc="floor ε_min of ε(ep) (qlutp)")
+    max_episode_steps: int = _spec(0, lo=0, hi=10**9,
+                                   doc="truncate an episode after this many steps (0: 4 × free cubes)")
+    star_alpha: float = _spec(1.0, lo=0.0, hi=1.0, lo_open=True, doc="α of qlutp* (1 suits deterministic moves)")
+    star_gamma: float = _spec(0.999, lo=0.0, hi=1.0, doc="γ of qlutp* (safe: γ^d stays resolvable)")
+    star_epsilon: float = _spec(0.0, lo=0.0, hi=1.0, doc="ε*(0) of qlutp*, decays like ε(ep)")
+    star_potential: str = _spec("bfs", choices=("bfs", "manhattan", "none"),
+                                doc="shaping potential of qlutp*: exact BFS distance, Manhattan, or none")
+    star_replay: int = _spec(1, lo=0, hi=1000, doc="qlutp*: backward replays of each episode (Dyna-style planning)")
+    star_mask: bool = _spec(True, doc="qlutp*: never choose a move into an obstacle or out of the grid")
     fallback: str = _spec("none", choices=("none", "exact"), doc="what to do when a leg is not learnt")
+
+
+def _points(dims: int, doc: str) -> Any:
+    """An optional field holding a list of [x, y(, z)] number lists (metres), stored as tuples."""
+    names = ("east", "north", "up")[:dims]
+
+    def check(where: str, value: Any) -> tuple:
+        if not isinstance(value, (list, tuple)) or not value:
+            raise ConfigError(f"{where} = {value!r}: expected a list of [{', '.join(names)}] lists (m)")
+        out = []
+        for k, p in enumerate(value):
+            if (not isinstance(p, (list, tuple)) or len(p) != dims
+                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                               for x in p)):
+                raise ConfigError(f"{where}[{k}] = {p!r}: expected [{', '.join(names)}] as finite numbers (m)")
+            out.append(tuple(float(x) for x in p))
+        return tuple(out)
+
+    return field(default=None, metadata={"lo": None, "hi": None, "choices": None, "optional": True,
+                                         "lo_open": False, "doc": doc, "check": check})
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    """One head (H-UAV) and K tails (T-UAVs), star topology; constraint C3 (eq. 7-8); separation.
+
+    Every UAV cruises on its own level (head on top, tail k at −k·level step) so
+    that paths stay apart when the vehicles drift apart in time (gcs/swarm.py).
+    """
+
+    tails: int = _spec(4, lo=0, hi=64, doc="K: number of tails (T-UAVs)")
+    shape: str = _spec("ring", choices=("ring", "line", "vee", "custom"),
+                       doc="formation shape: ring, line (abreast, east-west), vee (arms 45° south) or custom")
+    spacing_m: float = _spec(30.0, lo=0.0, hi=10000.0, lo_open=True,
+                             doc="ring radius / distance between neighbours on a line or vee arm (m)")
+    offsets_m: tuple | None = _points(3, "custom shape: one [east, north, up] offset from the head per tail (m)")
+    min_separation_m: float = _spec(10.0, lo=0.0, hi=1000.0, lo_open=True,
+                                    doc="least distance between the paths of any two UAVs (m)")
+    level_step_m: float | None = _spec(None, lo=0.0, hi=1000.0, lo_open=True, optional=True,
+                                       doc="vertical step between cruise levels (m; default min_separation_m)")
+    a2a_margin_m: float = _spec(10.0, lo=0.0, hi=10000.0, doc="C3: tails stay within r_ij minus this (m)")
+    sysid_base: int = _spec(1, lo=1, hi=255, doc="MAVLink system id of the head; tails take the next ids")
+    launch_spacing_m: float = _spec(15.0, lo=0.0, hi=10000.0, lo_open=True,
+                                    doc="distance between neighbouring launch spots of the row (m)")
+    launch_distance_m: float | None = _spec(None, lo=0.0, hi=100000.0, optional=True,
+                                            doc="home to the first launch spot (m; default formation radius "
+                                                "+ launch_spacing_m)")
+    launch_bearing_deg: float | None = _spec(None, lo=0.0, hi=360.0, optional=True,
+                                             doc="bearing of the launch row from home (deg from north; "
+                                                 "default: chosen away from the route)")
+    launch_spots_m: tuple | None = _points(2, "launch spots as [east, north] from home, head first (m)")
 
 
 @dataclass(frozen=True)
@@ -100,10 +182,12 @@ class PlanConfig:
     radio: RadioConfig = field(default_factory=RadioConfig)
     deploy: DeployConfig = field(default_factory=DeployConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    swarm: SwarmConfig = field(default_factory=SwarmConfig)
 
 
 _SECTION_CLASSES: dict[str, type] = {
     "grid": GridConfig, "radio": RadioConfig, "deploy": DeployConfig, "trajectory": TrajectoryConfig,
+    "swarm": SwarmConfig,
 }
 
 
@@ -115,6 +199,8 @@ def _check_value(where: str, f: dataclasses.Field, value: Any) -> Any:
         if md.get("optional"):
             return None
         raise ConfigError(f"{where}: a value is required")
+    if md.get("check") is not None:
+        return md["check"](where, value)
     if isinstance(default, bool):
         kind = bool
     elif md.get("choices"):
