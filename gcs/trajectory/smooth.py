@@ -1,0 +1,157 @@
+"""Smoothing: a grid path of cubes → few straight segments that keep the clearance.
+
+**The clearance rule** (what :func:`segment_is_clear` decides, exactly).  The grid's
+``top_m[i, j]`` is the highest altitude, clearance included, of anything standing over
+cell (i, j) (``+inf`` under a no-fly zone, ``-inf`` where nothing stands), so the
+obstacle-plus-clearance zone over that cell is everything at or below ``top_m``.
+A straight segment p → q (local metres: east, north, up) is clear iff
+
+1. it stays inside the altitude band of layer centres ``[z_m[0], z_m[-1]]`` (checked at
+   its ends: the altitude is linear along it), and
+2. for every horizontal cell whose *closed* square meets the segment's ground track —
+   including cells it only touches along an edge or at a corner (a closed supercover,
+   the conservative form of the Amanatides–Woo traversal) — the segment's **lowest**
+   altitude over that square is **strictly above** ``top_m`` of the cell, and the cell
+   is inside the grid (``margin_m`` can demand more: altitude > top_m + margin_m).
+
+The lowest altitude over a cell is reached where the segment enters or leaves it, so
+the check evaluates the segment only at its ends and at its crossings of the grid lines
+(vectorised; a point on a line or corner is tested against every cell around it).  Every
+point of a clear segment is therefore above the ceiling of each cell containing it: the
+path never enters an obstacle's clearance zone nor a no-fly zone, *as rasterised into
+top_m* (the grid must rasterise conservatively: every cell the clearance-dilated
+footprint touches carries its height + clearance).  Note that the rule is weaker than
+"stay inside free cubes": a free cube's centre is ≥ Δl/2 above top_m, and a smoothed
+segment may pass lower than a free cube's bottom, but never at or below top_m.  Every
+step of a 6-connected path between free cubes, and every 26-connected step allowed by
+the corner-cutting rule of :mod:`gcs.trajectory.search`, satisfies it.
+
+**Smoothing** (:func:`smooth_path`): line-of-sight shortcutting over the path's cube
+centres in the spirit of Theta* / string pulling — from an anchor, extend the segment
+to successive path vertices while it stays clear, then make the last clear vertex the
+next anchor; then drop every vertex whose neighbours see each other, and merge collinear
+segments.  The result keeps the first and last cube centres.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import SafetyError
+from ..grid import Grid
+
+__all__ = ["segment_is_clear", "smooth_path", "polyline_length_m", "cell_centres"]
+
+_EPS_CELL = 1e-9     # a ground-track point this close (in cells) to a grid line lies on it
+
+
+def cell_centres(grid: Grid, cells) -> np.ndarray:
+    """Cube centres (east, north, up) in local metres of (T, 3) integer cells, (T, 3) float."""
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+    e, n, u = grid.centre(c[:, 0], c[:, 1], c[:, 2])
+    return np.column_stack([e, n, u]).astype(float)
+
+
+def polyline_length_m(points) -> float:
+    """Flown length of a polyline of (K, 3) points in metres (sum of segment lengths)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def _closed_cells(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (≤ 2) cell indices along one axis whose closed interval contains x (in cells)."""
+    r = np.rint(x)
+    on_line = np.abs(x - r) <= _EPS_CELL
+    lo = np.where(on_line, r - 1, np.floor(x)).astype(np.int64)
+    hi = np.where(on_line, r, np.floor(x)).astype(np.int64)
+    return lo, hi
+
+
+def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0) -> bool:
+    """True iff the straight segment p → q (local metres) keeps the clearance (module rule).
+
+    Exact against ``grid.top_m``: the segment's ground track is walked through every cell
+    it meets (closed supercover) and its lowest altitude over each must exceed
+    ``top_m + margin_m``; it must also stay within the band ``[z_m[0], z_m[-1]]``.
+    """
+    p = np.asarray(p, dtype=float).reshape(3)
+    q = np.asarray(q, dtype=float).reshape(3)
+    tol = 1e-9 * max(1.0, abs(float(grid.z_m[-1])))
+    if min(p[2], q[2]) < grid.z_m[0] - tol or max(p[2], q[2]) > grid.z_m[-1] + tol:
+        return False
+    origin = np.array([grid.x0, grid.y0])
+    u0 = (p[:2] - origin) / grid.cell_m
+    d = (q[:2] - origin) / grid.cell_m - u0
+    ts = [np.array([0.0, 1.0])]
+    for a in (0, 1):
+        if d[a] != 0.0:
+            lo, hi = sorted((u0[a], u0[a] + d[a]))
+            lines = np.arange(np.ceil(lo), np.floor(hi) + 1.0)
+            ts.append((lines - u0[a]) / d[a])
+    t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+    xy = u0[None, :] + t[:, None] * d[None, :]
+    z = p[2] + t * (q[2] - p[2])
+    ilo, ihi = _closed_cells(xy[:, 0])
+    jlo, jhi = _closed_cells(xy[:, 1])
+    ii = np.stack([ilo, ilo, ihi, ihi], axis=1)
+    jj = np.stack([jlo, jhi, jlo, jhi], axis=1)
+    nx, ny = grid.top_m.shape
+    if ii.min() < 0 or jj.min() < 0 or ii.max() >= nx or jj.max() >= ny:
+        return False
+    return bool(np.all(z[:, None] > grid.top_m[ii, jj] + margin_m))
+
+
+def _collinear(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> bool:
+    """b lies on the segment a → c (same direction), up to rounding."""
+    ab, bc = b - a, c - b
+    scale = max(np.linalg.norm(ab) * np.linalg.norm(bc), 1e-300)
+    return bool(np.linalg.norm(np.cross(ab, bc)) <= 1e-9 * scale and np.dot(ab, bc) > 0)
+
+
+def smooth_path(grid: Grid, cells, *, margin_m: float = 0.0) -> np.ndarray:
+    """Few straight segments flying the grid path ``cells``, (K, 3) float local metres.
+
+    Line-of-sight shortcutting over the path's cube centres (string pulling in the spirit
+    of Theta*), a vertex-removal pass and a collinear merge; every segment satisfies
+    :func:`segment_is_clear`.  The first/last points are the centres of the first/last
+    cells.  Raises :class:`~gcs.errors.SafetyError` if a step of the input path itself
+    is not clear (a blocked cube, or a diagonal that cuts a corner).
+    """
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 3)
+    if c.shape[0] == 0:
+        raise ValueError("smooth_path: empty path")
+    shape = np.array(grid.shape)
+    if np.any(c < 0) or np.any(c >= shape):
+        bad = c[np.flatnonzero(np.any((c < 0) | (c >= shape), axis=1))[0]]
+        raise SafetyError(f"path cell {tuple(map(int, bad))} is outside the grid {grid.shape}")
+    keep = np.ones(len(c), dtype=bool)
+    keep[1:] = np.any(c[1:] != c[:-1], axis=1)              # drop repeated cells
+    c = c[keep]
+    pts = cell_centres(grid, c)
+    if len(pts) == 1:
+        return pts
+    for s in range(len(pts) - 1):
+        if not segment_is_clear(grid, pts[s], pts[s + 1], margin_m=margin_m):
+            raise SafetyError(f"grid path step {s} from cell {tuple(map(int, c[s]))} to "
+                              f"{tuple(map(int, c[s + 1]))} enters an obstacle's clearance zone, "
+                              "a no-fly zone or leaves the band: plan it on the free cubes")
+    out, anchor, last = [0], 0, len(pts) - 1
+    while anchor < last:
+        j = anchor + 1
+        while j < last and segment_is_clear(grid, pts[anchor], pts[j + 1], margin_m=margin_m):
+            j += 1
+        out.append(j)
+        anchor = j
+    poly = [pts[k] for k in out]
+    changed = True
+    while changed and len(poly) > 2:                        # drop vertices whose neighbours see each other
+        changed = False
+        k = 1
+        while k < len(poly) - 1:
+            if _collinear(poly[k - 1], poly[k], poly[k + 1]) or \
+                    segment_is_clear(grid, poly[k - 1], poly[k + 1], margin_m=margin_m):
+                del poly[k]
+                changed = True
+            else:
+                k += 1
+    return np.array(poly, dtype=float)
