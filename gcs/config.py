@@ -81,7 +81,8 @@ class DeployConfig:
     threshold: float = _spec(0.9, lo=0.0, hi=1.0, lo_open=True, doc="Υ_Th: required coverage rate")
     hps: int | None = _spec(None, lo=1, hi=1000, optional=True, doc="fixed number of HPs N (default: fewest)")
     max_hps: int = _spec(20, lo=1, hi=1000, doc="largest N tried when searching the fewest HPs")
-    method: str = _spec("greedy", choices=("kmeans", "greedy", "exact"), doc="HP selection method")
+    method: str = _spec("exact", choices=("kmeans", "greedy", "exact"),
+                        doc="HP selection method (kmeans = the paper's Algorithm 1)")
     n_init: int = _spec(10, lo=1, hi=1000, doc="K-means restarts")
     max_iter: int = _spec(300, lo=1, hi=100000, doc="K-means iteration cap MAX_eps")
     users: int | None = _spec(None, lo=1, hi=1000000, optional=True,
@@ -119,6 +120,9 @@ class TrajectoryConfig:
                                 doc="shaping potential of qlutp*: exact BFS distance, Manhattan, or none")
     star_replay: int = _spec(1, lo=0, hi=1000, doc="qlutp*: backward replays of each episode (Dyna-style planning)")
     star_mask: bool = _spec(True, doc="qlutp*: never choose a move into an obstacle or out of the grid")
+    star_lookahead: bool = _spec(True, doc="qlutp*: back up all 6 moves of the current cube before each move")
+    star_ties: str = _spec("heuristic", choices=("heuristic", "random"),
+                           doc="qlutp*: break ties of max Q towards the cube nearest the HP, or at random")
     fallback: str = _spec("none", choices=("none", "exact"), doc="what to do when a leg is not learnt")
 
 
