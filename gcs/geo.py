@@ -5,16 +5,23 @@ ellipsoid, centred on the home point.  Chosen over a tangent-plane ENU because
 it is a 2D east/north frame (the planner's ground plane) whose distances from
 home are exact geodesic distances, it is defined at every latitude and across
 the antimeridian (longitudes are never differenced by hand), and pyproj inverts
-it to well below a millimetre within 50 km of home.  Altitudes are separate:
-metres above home (MAV_FRAME_GLOBAL_RELATIVE_ALT).
+it to well below a millimetre within 50 km of home (measured worst round-trip
+error ≈ 1e-8 m, see tests/test_geo.py).  Altitudes are separate: metres above
+home (MAV_FRAME_GLOBAL_RELATIVE_ALT).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 from pyproj import CRS, Transformer
+from shapely.geometry.base import BaseGeometry
+
+#: radius (m) within which the frame is promised to round-trip to < 1 mm (tests/test_geo.py)
+ROUND_TRIP_RADIUS_M = 50_000.0
 
 
 @dataclass(frozen=True)
@@ -27,7 +34,12 @@ class LocalFrame:
     _inv: Transformer = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        crs = CRS.from_proj4(f"+proj=aeqd +lat_0={self.lat0!r} +lon_0={self.lon0!r} "
+        lat0, lon0 = float(self.lat0), float(self.lon0)   # numpy scalars would repr as np.float64(..)
+        if not (math.isfinite(lat0) and math.isfinite(lon0) and -90 <= lat0 <= 90 and -180 <= lon0 <= 180):
+            raise ValueError(f"LocalFrame centre lat={lat0!r}, lon={lon0!r} is not a valid WGS 84 position")
+        object.__setattr__(self, "lat0", lat0)
+        object.__setattr__(self, "lon0", lon0)
+        crs = CRS.from_proj4(f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} "
                              "+x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs")
         object.__setattr__(self, "_fwd", Transformer.from_crs("EPSG:4326", crs, always_xy=True))
         object.__setattr__(self, "_inv", Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
@@ -41,3 +53,57 @@ class LocalFrame:
         """(east, north) metres → (lon, lat) degrees, lon wrapped to [-180, 180]."""
         lon, lat = self._inv.transform(np.asarray(east, dtype=float), np.asarray(north, dtype=float))
         return lon, lat
+
+    def lonlat_to_local(self, lonlat: np.ndarray) -> np.ndarray:
+        """(N, 2) array of (lon, lat) degrees → (N, 2) array of (east, north) metres, one pyproj call."""
+        lonlat = np.asarray(lonlat, dtype=float).reshape(-1, 2)
+        e, n = self._fwd.transform(lonlat[:, 0], lonlat[:, 1])
+        return np.column_stack([e, n])
+
+    def local_to_lonlat(self, en: np.ndarray) -> np.ndarray:
+        """(N, 2) array of (east, north) metres → (N, 2) array of (lon, lat) degrees."""
+        en = np.asarray(en, dtype=float).reshape(-1, 2)
+        lon, lat = self._inv.transform(en[:, 0], en[:, 1])
+        return np.column_stack([lon, lat])
+
+    def geometry_to_local(self, geom):
+        """Shapely geometry (or array of them) in lon/lat degrees → the same shapes in local metres.
+
+        All coordinates go through pyproj in one vectorised call (``shapely.transform``).
+        """
+        return shapely.transform(geom, self.lonlat_to_local)
+
+    def geometry_to_geodetic(self, geom):
+        """Shapely geometry (or array of them) in local metres → lon/lat degrees (lon in [-180, 180])."""
+        return shapely.transform(geom, self.local_to_lonlat)
+
+
+def uniform_points(region: BaseGeometry, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points drawn independently and uniformly in ``region`` (local metres), shape (n, 2).
+
+    This is a Poisson point process conditioned on its count n (the paper's GU
+    model, Section IV): rejection sampling in the bounding box, vectorised in
+    batches; the result depends only on ``region``, ``n`` and the state of ``rng``.
+    """
+    if n < 0:
+        raise ValueError(f"n = {n} must be >= 0")
+    if n == 0:
+        return np.empty((0, 2))
+    if region.is_empty or region.area <= 0:
+        raise ValueError("cannot draw points in a region of zero area")
+    minx, miny, maxx, maxy = region.bounds
+    fill = region.area / max((maxx - minx) * (maxy - miny), 1e-300)
+    shapely.prepare(region)  # in place: a cache for the many contains_xy tests
+    kept: list[np.ndarray] = []
+    have = 0
+    for _ in range(10_000):
+        k = int(math.ceil((n - have) / max(fill, 1e-4) * 1.25)) + 16
+        xy = rng.uniform((minx, miny), (maxx, maxy), size=(k, 2))
+        xy = xy[shapely.contains_xy(region, xy[:, 0], xy[:, 1])]
+        kept.append(xy)
+        have += len(xy)
+        if have >= n:
+            break
+    else:  # pragma: no cover - needs a region filling < 1e-4 of its box, 10 000 times unlucky
+        raise ValueError("could not draw enough points in the region")
+    return np.concatenate(kept)[:n]
