@@ -1,0 +1,62 @@
+"""Mission items of one UAV from its flight path and the mission template (DESIGN.md §4).
+
+What a mission flies: take off vertically at the UAV's own launch spot to its
+cruise level, set the cruise speed, join its formation slot, follow the head's
+route shifted by its offset (``NAV_WAYPOINT``), hover ``dwell_s`` at every HP
+(``NAV_LOITER_TIME``), fly the planned path back above its launch spot and
+land there (``NAV_LAND``).  Every nav item is in MAV_FRAME_GLOBAL_RELATIVE_ALT.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from ..errors import SafetyError
+from ..geo import LocalFrame
+from .items import Home, Mission, MissionItem
+from .templates import MissionTemplate
+
+FRAME = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT
+SPEED_TYPE = {"air": 0, "ground": 1}    # DO_CHANGE_SPEED param1 (MAVLink SPEED_TYPE)
+
+
+def _nav(frame: LocalFrame, command: int, e: float, n: float, alt_m: float, *params: float) -> MissionItem:
+    lon, lat = frame.to_geodetic(e, n)
+    return MissionItem.nav(command, float(lat), float(lon), float(alt_m), *params)
+
+
+def build_mission(frame: LocalFrame, spot_m, track_m: np.ndarray, hp_vertices, template: MissionTemplate,
+                  autopilot: str, *, uav: str = "uav") -> Mission:
+    """Items of one UAV: ``spot_m`` (east, north) launch spot, ``track_m`` (T, 3) its cruise track.
+
+    ``hp_vertices`` are the indices in ``track_m`` of the HPs (loiter there).
+    Raises SafetyError when the mission exceeds the autopilot's item limit.
+    """
+    e0, n0 = (float(v) for v in spot_m)
+    track = np.asarray(track_m, dtype=float)
+    hp = set(int(v) for v in hp_vertices)
+    cruise_in, cruise_out = float(track[0, 2]), float(track[-1, 2])
+    take = cruise_in if template.takeoff_alt_m is None else min(template.takeoff_alt_m, cruise_in)
+    items = [_nav(frame, mavlink2.MAV_CMD_NAV_TAKEOFF, e0, n0, take)]
+    if take < cruise_in:
+        items.append(_nav(frame, mavlink2.MAV_CMD_NAV_WAYPOINT, e0, n0, cruise_in, 0.0,
+                          template.acceptance_radius_m))
+    items.append(MissionItem.cmd(mavlink2.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE[template.speed_type],
+                                 template.cruise_speed_m_s, -1.0, 0.0))
+    for v, (e, n, u) in enumerate(track):
+        if v in hp:
+            items.append(_nav(frame, mavlink2.MAV_CMD_NAV_LOITER_TIME, e, n, u, template.dwell_s))
+        else:
+            items.append(_nav(frame, mavlink2.MAV_CMD_NAV_WAYPOINT, e, n, u, 0.0, template.acceptance_radius_m))
+    items.append(_nav(frame, mavlink2.MAV_CMD_NAV_WAYPOINT, e0, n0, cruise_out, 0.0, template.acceptance_radius_m))
+    items.append(_nav(frame, mavlink2.MAV_CMD_NAV_LAND, e0, n0, 0.0))
+    lon, lat = frame.to_geodetic(e0, n0)
+    mission = Mission.assemble(items, autopilot=autopilot, home=Home.from_deg(float(lat), float(lon), 0.0),
+                               cruise_speed_m_s=template.cruise_speed_m_s)
+    limit = template.max_items(autopilot)
+    if len(mission.items) > limit:
+        raise SafetyError(f"{uav}: the mission has {len(mission.items)} items, more than the {limit} "
+                          f"{autopilot} holds (template {template.name} [max_items]); use fewer HPs or a "
+                          "coarser --cell")
+    return mission

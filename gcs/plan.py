@@ -1,0 +1,178 @@
+"""The planning pipeline: site → grids → deployment → route → swarm plan → missions.
+
+Each stage is a pure function of immutable values; :func:`make_plan` wires
+them.  Formation safety: the head plans on a *planning grid* where every
+obstacle and no-fly zone is dilated horizontally by the formation radius and
+every obstacle is raised by the depth of the altitude stack (the lowest tail
+flies that far below the head), and the head's band is the one that keeps
+every UAV's level inside [alt_min, alt_max].  A cube free on that grid is free
+for every UAV of the swarm wherever it sits in the formation, so every UAV's
+path — the head's shifted by its offset — keeps the clearance.  The whole
+flights (take-off, join, cruise, return, landing) are then checked again on the
+true obstacles and for pairwise separation; a plan that fails is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import shapely
+from shapely.geometry import Point
+
+from .config import PlanConfig
+from .deploy import Deployment, select_hps
+from .errors import SafetyError, UnreachableError
+from .grid import Grid, build_grid
+from .mission.build import build_mission
+from .mission.items import Mission
+from .mission.templates import MissionTemplate
+from .radio import a2a_range_m, swarm_radius_m
+from .route import Route, plan_route
+from .site import Site
+from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
+                    head_alt_range_m, launch_spots, swarm_paths, tracks_for)
+from .trajectory.smooth import segment_is_clear
+
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True)
+class SwarmPlan:
+    """Everything ``gcs plan`` decided, from the grids to the missions (head first)."""
+
+    site: Site
+    config: PlanConfig
+    template: MissionTemplate
+    autopilot: str
+    formation: Formation
+    world: Grid                  # the true band and obstacles (clearance only)
+    planning: Grid               # the head's grid: formation-dilated, stack-raised obstacles
+    deployment: Deployment
+    radius_m: float              # r_s at the coverage altitude
+    coverage_alt_m: float        # the highest altitude a UAV hovers at (smallest radius, eq. 13)
+    route: Route
+    spots_m: np.ndarray          # (K+1, 2) launch spots, east/north m from home
+    paths_m: tuple[np.ndarray, ...]   # whole flight of every UAV (spot → … → spot)
+    separation_m: float          # least distance between any two UAVs' paths
+    missions: tuple[Mission, ...]
+
+    @property
+    def hp_order(self) -> tuple[int, ...]:
+        """Deployment indices of the HPs in visiting order."""
+        return tuple(v - 1 for v in self.route.order[1:])
+
+
+def planning_site(site: Site, formation: Formation) -> Site:
+    """The site as the head must see it: footprints grown by the formation radius, heights by the stack depth."""
+    r = formation_radius_m(formation)
+    depth = -float(formation.offsets_m[:, 2].min())
+    grow = (lambda g: g) if r <= 0 else (lambda g: shapely.buffer(g, r, quad_segs=16))
+    obstacles = tuple(dataclasses.replace(o, footprint=grow(o.footprint), height_m=o.height_m + depth)
+                      for o in site.obstacles)
+    nofly = tuple(dataclasses.replace(z, footprint=grow(z.footprint)) for z in site.nofly)
+    return dataclasses.replace(site, obstacles=obstacles, nofly=nofly)
+
+
+def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, single_alt_m: float | None = None) -> Grid:
+    lo, hi = head_alt_range_m(formation, cfg.grid)
+    if single_alt_m is not None:
+        lo = hi = single_alt_m
+    gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
+    return build_grid(planning_site(site, formation), gcfg, extra_margin_m=formation_radius_m(formation))
+
+
+def _home_cell(grid: Grid, k: int) -> tuple[int, int, int]:
+    """The free cube of layer ``k`` nearest above home (0, 0): where the head's track starts and ends."""
+    free = np.argwhere(grid.free[:, :, k])
+    if len(free) == 0:
+        raise UnreachableError(f"no free cube at {grid.z_m[k]:g} m for the swarm: obstacles or no-fly zones "
+                               "cover the whole layer; widen the band or lower the clearance")
+    e, n, _ = grid.centre(free[:, 0], free[:, 1], k)
+    best = int(np.argmin(np.hypot(e, n)))
+    return int(free[best, 0]), int(free[best, 1]), int(k)
+
+
+def _spot_ok(site: Site, clearance_m: float) -> Callable[[np.ndarray], bool]:
+    """Launch spots must stand clear of every obstacle (by the clearance) and outside no-fly zones."""
+    shapes = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
+
+    def accept(spots: np.ndarray) -> bool:
+        pts = shapely.points(np.asarray(spots, dtype=float))
+        return all(float(shapely.distance(p, s)) >= clearance_m for p in pts for s in shapes)
+    return accept
+
+
+def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearance_m: float) -> None:
+    """Refuse paths that leave the band, cut an obstacle's clearance or a no-fly zone (every segment)."""
+    shapes = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
+             [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
+    for u, path in enumerate(paths):
+        for p, q in zip(path[:-1], path[1:]):
+            if np.allclose(p[:2], q[:2]):          # climb or descent: a vertical column
+                col = Point(float(p[0]), float(p[1]))
+                for shape, what in shapes:
+                    if float(shapely.distance(col, shape)) < clearance_m - 1e-6:
+                        raise SafetyError(f"{formation.name(u)}: the climb/descent column at east {p[0]:.1f}, "
+                                          f"north {p[1]:.1f} m is within {clearance_m:g} m of {what}; "
+                                          "give swarm.launch_spots_m or swarm.launch_bearing_deg")
+            elif not segment_is_clear(world, p, q):
+                raise SafetyError(f"{formation.name(u)}: segment ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) → "
+                                  f"({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f}) m leaves the band or cuts an obstacle's "
+                                  "clearance or a no-fly zone")
+
+
+def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
+              progress: Progress | None = None) -> SwarmPlan:
+    """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
+    if template.return_mode == "rtl" and cfg.swarm.tails > 0:
+        raise SafetyError(f"template {template.name}: return_mode = 'rtl' sends every UAV home at the same RTL "
+                          "altitude on a straight line, which breaks separation in a swarm; use "
+                          "return_mode = 'planned'")
+    formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
+    world = build_grid(site, cfg.grid, extra_margin_m=formation_radius_m(formation))
+    planning = _planning_grid(site, cfg, formation)
+    k0 = planning.layer_of(cfg.radio.altitude_m)
+    hover_alt = float(planning.z_m[k0])
+    coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
+    radius = swarm_radius_m(coverage_alt, cfg.radio)
+    dep = select_hps(site.users, planning, radius, hover_alt, cfg.deploy, cfg.seed)
+    home = _home_cell(planning, k0)
+    tick = (lambda d, t: progress("route", d, t)) if progress else None
+    route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
+    track = route.polyline_m
+    accept = _spot_ok(site, cfg.grid.clearance_m)
+    try:
+        paths, spots, sep = _flights(site, cfg, formation, track, accept)
+    except SafetyError:
+        if np.ptp(track[:, 2]) == 0:
+            raise
+        # a head track that changes level can bring two stacked paths together: fly one level
+        planning = _planning_grid(site, cfg, formation, single_alt_m=hover_alt)
+        dep = select_hps(site.users, planning, radius, hover_alt, cfg.deploy, cfg.seed)
+        home = _home_cell(planning, 0)
+        route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
+        track = route.polyline_m
+        paths, spots, sep = _flights(site, cfg, formation, track, accept)
+    verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
+    missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
+                                   uav=formation.name(u))
+                     for u, t in enumerate(tracks_for(track, formation)))
+    return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
+                     route, spots, tuple(paths), sep, missions)
+
+
+def _flights(site, cfg, formation, track, accept):
+    if cfg.swarm.launch_spots_m is None and cfg.swarm.launch_bearing_deg is None:
+        bearing = best_launch_bearing_deg(formation, cfg.swarm, track, accept=accept)
+    else:
+        bearing = None
+    spots = launch_spots(formation, cfg.swarm, bearing_deg=bearing, head_track=track)
+    if not accept(spots):
+        raise SafetyError("launch spots: a spot stands within the clearance of an obstacle or in a no-fly zone; "
+                          "give swarm.launch_spots_m or swarm.launch_bearing_deg")
+    paths = swarm_paths(track, formation, spots)
+    sep = check_separation(paths, formation)
+    return paths, spots, sep

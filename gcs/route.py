@@ -1,0 +1,125 @@
+"""Route: the swarm's tour home → HPs → home, leg by leg (problem P0, Algorithm 2).
+
+The visiting order minimises the total exact 6-connected path cost
+(:mod:`gcs.trajectory.tour`, Held-Karp up to 15 HPs).  Each leg is then planned
+by ``planner``: ``"qlutp"`` learns it with Q-learning (:func:`train_leg`, the
+variant in ``TrajectoryConfig.method``) and checks the greedy rollout;
+``"exact"`` takes the exact shortest path.  A leg that Q-learning does not
+learn within the episode budget is an error unless ``fallback = "exact"``, in
+which case the exact path is used and the leg is marked ``fallback``.  Every
+leg is finally smoothed into a few straight, clearance-checked segments.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .config import TrajectoryConfig
+from .errors import PlanningError
+from .grid import Grid
+from .trajectory.qlearning import train_leg
+from .trajectory.search import cube_graph, pairwise_costs, shortest_path
+from .trajectory.smooth import polyline_length_m, smooth_path
+from .trajectory.tour import order_hps
+
+ProgressFn = Callable[[int, int], None]
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.array(a)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class RouteLeg:
+    """One leg of the tour between two nodes (0 = home, n = HP n in deployment order)."""
+
+    start: int
+    goal: int
+    cells: np.ndarray            # (T, 3) int grid path flown, both ends included
+    exact_steps: int             # exact 6-connected optimum, grid steps
+    learned_steps: int | None    # grid steps of the Q-learnt greedy path (None: exact planner)
+    reached: bool                # the learnt path reached the goal (always True for exact)
+    fallback: bool               # the exact path replaced a leg Q-learning did not learn
+    points_m: np.ndarray         # (K, 3) smoothed polyline, local east/north/up metres
+    length_m: float              # flown length of the smoothed leg
+
+    @property
+    def steps(self) -> int:
+        return int(len(self.cells) - 1)
+
+
+@dataclass(frozen=True)
+class Route:
+    """The closed tour: ``order`` starts with 0 (home); legs return to home at the end."""
+
+    order: tuple[int, ...]
+    node_cells: np.ndarray       # (N+1, 3) int: home cell, then the HP cells in deployment order
+    legs: tuple[RouteLeg, ...]
+    polyline_m: np.ndarray       # (P, 3) the whole smoothed tour
+    hp_vertex: tuple[int, ...]   # index in polyline_m of each HP, in visiting order
+    planner: str
+    method: str
+
+    @property
+    def length_m(self) -> float:
+        return float(sum(leg.length_m for leg in self.legs))
+
+    @property
+    def steps(self) -> int:
+        return int(sum(leg.steps for leg in self.legs))
+
+    @property
+    def exact_steps(self) -> int:
+        return int(sum(leg.exact_steps for leg in self.legs))
+
+
+def _leg_seed(seed: int, leg: int) -> int:
+    return int(np.random.SeedSequence([seed, leg]).generate_state(1)[0])
+
+
+def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int,
+               progress: ProgressFn | None = None, labels: tuple[str, ...] | None = None) -> Route:
+    """Order the HPs and plan every leg of the closed tour on ``grid`` (free cubes).
+
+    ``progress(done_legs, total_legs)`` is called after each leg.  Raises
+    UnreachableError for an HP the free grid cannot reach, PlanningError for a
+    leg Q-learning did not learn (unless ``cfg.fallback == "exact"``).
+    """
+    nodes = np.vstack([np.asarray(home_cell, dtype=np.int64).reshape(1, 3),
+                       np.asarray(hp_cells, dtype=np.int64).reshape(-1, 3)])
+    labels = labels or ("home",) + tuple(f"HP {i}" for i in range(1, len(nodes)))
+    graph = cube_graph(grid, 6)
+    cost = pairwise_costs(graph, nodes, labels=list(labels))
+    tour = order_hps(cost, closed=True)
+    order = tuple(int(v) for v in tour.order)
+    hops = list(zip(order, order[1:] + (0,)))
+    legs: list[RouteLeg] = []
+    for n, (a, b) in enumerate(hops):
+        exact = shortest_path(graph, nodes[a], nodes[b], labels=(labels[a], labels[b]))
+        learned_steps, reached, fallback, cells = None, True, False, exact
+        if cfg.planner == "qlutp":
+            res = train_leg(grid, nodes[a], nodes[b], cfg, cfg.method, _leg_seed(seed, n))
+            learned_steps, reached = (res.steps if res.reached else None), res.reached
+            if res.reached:
+                cells = res.path
+            elif cfg.fallback == "exact":
+                fallback = True
+            else:
+                raise PlanningError(
+                    f"trajectory: {cfg.method} did not learn the leg {labels[a]} → {labels[b]} within "
+                    f"{cfg.episodes} episodes (greedy rollout {'collided' if res.collided else 'did not arrive'}); "
+                    "raise --episodes, use --planner exact, or allow --fallback exact")
+        pts = smooth_path(grid, cells)
+        legs.append(RouteLeg(a, b, _ro(cells), int(len(exact) - 1), learned_steps, bool(reached), fallback,
+                             _ro(pts), polyline_length_m(pts)))
+        if progress is not None:
+            progress(n + 1, len(hops))
+    poly = [legs[0].points_m[:1]] + [leg.points_m[1:] for leg in legs]
+    ends = np.cumsum([len(leg.points_m) - 1 for leg in legs])
+    return Route(order, _ro(nodes), tuple(legs), _ro(np.vstack(poly)),
+                 tuple(int(e) for e in ends[:-1]), cfg.planner, cfg.method)
