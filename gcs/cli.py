@@ -16,7 +16,7 @@ from typing import Sequence
 from .errors import GcsError
 
 #: subcommand modules under gcs.commands, in the order ``--help`` lists them
-COMMANDS = ("site", "scenario", "plan", "experiment")
+COMMANDS = ("site", "scenario", "plan", "experiment", "review", "upload", "download", "fly")
 
 
 def build_parser() -> argparse.ArgumentParser:

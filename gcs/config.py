@@ -178,6 +178,22 @@ class SwarmConfig:
 
 
 @dataclass(frozen=True)
+class LinkConfig:
+    """MAVLink link and mission transfer (gcs upload / download / fly; gcs/link/)."""
+
+    source_system: int = _spec(255, lo=1, hi=255, doc="our MAVLink system id (255: a ground station)")
+    source_component: int = _spec(190, lo=1, hi=255, doc="our component id (190: MAV_COMP_ID_MISSIONPLANNER)")
+    heartbeat_timeout_s: float = _spec(5.0, lo=0.01, hi=600.0, doc="wait this long for a vehicle's HEARTBEAT (s)")
+    boot_wait_s: float = _spec(60.0, lo=0.0, hi=3600.0, doc="wait this long for a booting vehicle's STANDBY (s)")
+    timeout_s: float = _spec(1.5, lo=0.001, hi=60.0, doc="longest wait for an answer before resending (s)")
+    min_timeout_s: float = _spec(0.05, lo=0.001, hi=60.0, doc="shortest resend wait, on a fast link (s)")
+    max_retries: int = _spec(20, lo=0, hi=10000, doc="resends without progress before a transfer fails")
+    final_ack_retries: int = _spec(3, lo=0, hi=1000, doc="resends of the last item while awaiting the final ACK")
+    confirm_by_download: bool = _spec(True, doc="no final MISSION_ACK: read the mission back to confirm it")
+    alt_tolerance_m: float = _spec(0.01, lo=0.0, hi=100.0, doc="verify: largest altitude difference accepted (m)")
+
+
+@dataclass(frozen=True)
 class PlanConfig:
     """Every parameter of a plan; defaults are the paper's values (Section IV)."""
 
@@ -187,11 +203,12 @@ class PlanConfig:
     deploy: DeployConfig = field(default_factory=DeployConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
 
 
 _SECTION_CLASSES: dict[str, type] = {
     "grid": GridConfig, "radio": RadioConfig, "deploy": DeployConfig, "trajectory": TrajectoryConfig,
-    "swarm": SwarmConfig,
+    "swarm": SwarmConfig, "link": LinkConfig,
 }
 
 

@@ -24,6 +24,13 @@ from shapely.geometry.base import BaseGeometry
 ROUND_TRIP_RADIUS_M = 50_000.0
 
 
+def wrap_lon(lon):
+    """Longitude(s) in degrees wrapped into [-180, 180] (PROJ may return 180 + 1e-12 at the antimeridian)."""
+    lon = np.asarray(lon, dtype=float)
+    out = np.where((lon < -180.0) | (lon > 180.0), (lon + 180.0) % 360.0 - 180.0, lon)
+    return out if out.ndim else float(out)
+
+
 @dataclass(frozen=True)
 class LocalFrame:
     """East/north metres around (lat0, lon0); ``always_xy`` order everywhere (lon, lat)."""
@@ -52,7 +59,7 @@ class LocalFrame:
     def to_geodetic(self, east, north):
         """(east, north) metres → (lon, lat) degrees, lon wrapped to [-180, 180]."""
         lon, lat = self._inv.transform(np.asarray(east, dtype=float), np.asarray(north, dtype=float))
-        return lon, lat
+        return wrap_lon(lon), lat
 
     def lonlat_to_local(self, lonlat: np.ndarray) -> np.ndarray:
         """(N, 2) array of (lon, lat) degrees → (N, 2) array of (east, north) metres, one pyproj call."""
@@ -64,7 +71,7 @@ class LocalFrame:
         """(N, 2) array of (east, north) metres → (N, 2) array of (lon, lat) degrees."""
         en = np.asarray(en, dtype=float).reshape(-1, 2)
         lon, lat = self._inv.transform(en[:, 0], en[:, 1])
-        return np.column_stack([lon, lat])
+        return np.column_stack([wrap_lon(lon), lat])
 
     def geometry_to_local(self, geom):
         """Shapely geometry (or array of them) in lon/lat degrees → the same shapes in local metres.

@@ -1,0 +1,122 @@
+"""``gcs plan --area SITE --out DIR``: the product's main job, a flyable mission per UAV."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from ..errors import InputError
+from ._common import PLAN_FLAGS, add_config_flags, config_from_args
+
+FLAGS = PLAN_FLAGS + (
+    ("--tails", "swarm", "tails", int, "number of tails K (T-UAVs) besides the head (default 4)"),
+    ("--formation", "swarm", "shape", str, "formation: ring (default), line, vee, custom"),
+    ("--planner", "trajectory", "planner", str, "route planner: qlutp (default) or exact"),
+    ("--method", "trajectory", "method", str, "Q-learning variant: qlearning, qlutp, qlutp* (default)"),
+    ("--episodes", "trajectory", "episodes", int, "Q-learning episode budget per leg (default 40)"),
+    ("--fallback", "trajectory", "fallback", str, "none (default) or exact: use the exact path for a leg "
+                                                 "Q-learning did not learn"),
+)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("plan", help="plan the swarm's missions for a site and write them",
+                       description="Turn a site into one flyable mission per UAV: .waypoints and .plan files, "
+                                   "manifest.json, plan.geojson (DESIGN.md §4).")
+    p.add_argument("--area", required=True, metavar="SITE.geojson", help="the site file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (replaced atomically)")
+    p.add_argument("--template", default="coverage-hover", metavar="NAME",
+                   help="mission template: coverage-hover (default), survey-fast, or a .toml path")
+    p.add_argument("--autopilot", default="ardupilot", choices=("ardupilot", "px4"),
+                   help="item layout: ardupilot (item 0 is home, default) or px4")
+    p.add_argument("--json", action="store_true", help="print the closing summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_config_flags(p, FLAGS)
+    p.set_defaults(func=run)
+
+
+class _Progress:
+    """One-line progress on a terminal; silent with --quiet or when stderr is not a TTY."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+
+    def stage(self, text: str) -> None:
+        if self.enabled:
+            sys.stderr.write(f"\r\033[K{text}")
+            sys.stderr.flush()
+
+    def __call__(self, what: str, done: int, total: int) -> None:
+        width = 24
+        fill = int(width * done / max(total, 1))
+        self.stage(f"{what:8s} [{'#' * fill}{'.' * (width - fill)}] {done}/{total}")
+
+    def done(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+
+
+def summary(plan, files: list[str], out: str, seconds: float) -> dict:
+    """Closing summary of a plan (what ``--json`` prints)."""
+    dep, route, t = plan.deployment, plan.route, plan.template
+    hover_s = t.dwell_s * dep.n_hps
+    flight_s = [m_len / t.cruise_speed_m_s + hover_s for m_len in (_path_len(p) for p in plan.paths_m)]
+    return {
+        "out": out, "hps": dep.n_hps, "coverage_rate": round(dep.coverage.rate, 4),
+        "covered": int(dep.coverage.covered_count), "users": int(len(plan.site.users)),
+        "radius_m": round(plan.radius_m, 1), "route_length_m": round(route.length_m, 1),
+        "route_steps": route.steps, "exact_steps": route.exact_steps, "planner": route.planner,
+        "method": route.method, "flight_time_s": round(max(flight_s), 1),
+        "items_per_uav": {f"uav{s}": len(m.items) for s, m in zip(plan.formation.sysids, plan.missions)},
+        "separation_m": round(plan.separation_m, 2), "files": files, "seconds": round(seconds, 2),
+    }
+
+
+def _path_len(p) -> float:
+    import numpy as np
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..mission.templates import load_template
+    from ..plan import make_plan
+    from ..site import load_site
+    from ..writer import write_plan_dir
+
+    t0 = time.perf_counter()
+    cfg = config_from_args(args, FLAGS)
+    template = load_template(args.template)
+    prog = _Progress(enabled=not args.quiet and not args.json and sys.stderr.isatty())
+    prog.stage("reading the site")
+    site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed)
+    try:
+        site_bytes = Path(args.area).read_bytes()
+    except OSError as exc:
+        raise InputError(f"{args.area}: cannot read ({exc.strerror})") from None
+    if not args.quiet and not args.json:
+        for w in site.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+    prog.stage("planning")
+    plan = make_plan(site, cfg, template, args.autopilot, progress=prog)
+    prog.stage("writing")
+    files = write_plan_dir(plan, args.out, site_bytes)
+    prog.done()
+    s = summary(plan, files, args.out, time.perf_counter() - t0)
+    if args.json:
+        print(json.dumps(s, indent=2))
+    elif not args.quiet:
+        items = ", ".join(f"{k} {v}" for k, v in s["items_per_uav"].items())
+        print(f"HPs            {s['hps']} (coverage {100 * s['coverage_rate']:.1f} %: {s['covered']}/{s['users']} "
+              f"GUs within r_s = {s['radius_m']:g} m)\n"
+              f"route          {s['route_length_m']:.0f} m, {s['route_steps']} grid steps "
+              f"(exact optimum {s['exact_steps']}), {s['planner']}/{s['method']}\n"
+              f"flight time    {s['flight_time_s'] / 60:.1f} min at {plan.template.cruise_speed_m_s:g} m/s "
+              f"incl. {plan.template.dwell_s:g} s per HP\n"
+              f"items per UAV  {items}\n"
+              f"separation     {s['separation_m']:.1f} m between the closest two UAV paths\n"
+              f"wrote          {len(files)} files to {args.out}")
+    return 0

@@ -1,0 +1,402 @@
+"""Deployment: GU clustering and hovering-point (HP) selection — Algorithm 1, eq. (3), constraint C5.
+
+Pipeline stage ``(GUs, Grid, r_s, h, DeployConfig, seed) → Deployment``.
+
+Methods (``DeployConfig.method``, ``--hp-method``):
+    * ``kmeans`` — the paper's Algorithm 1: K-means of the GUs (scikit-learn,
+      ``random_state`` = seed, ``n_init`` restarts, ``max_iter`` = MAX_eps), HPs
+      at the centroids at the swarm altitude, then the coverage check (steps 13–15).
+      A centroid inside a building, over a no-fly zone or outside the grid is
+      moved to a free cube (:func:`_place_on_grid`).
+    * ``greedy`` — greedy maximum coverage over candidate positions, then 1-swap
+      local refinement (:mod:`gcs.deploy_methods`).
+    * ``exact`` — minimum (partial) set cover / maximum coverage as an integer
+      programme (``scipy.optimize.milp``, HiGHS) over the same candidates.
+
+The default is ``exact``: on the Fig. 3 scenarios (100 instances) it reaches
+Υ_Th = 0.9 with 4.04 HPs on average against 4.08 for greedy and 4.93 for
+K-means, in at most 0.11 s per search (bench/bench_deploy.py).  Greedy is the
+fallback for programmes too large or too slow for HiGHS (the error says so).
+
+Υ counts each GU once, over all HPs (the union).  Step 13 of Algorithm 1 counts
+per cluster, which can only give less: a GU near a neighbouring centroid is
+covered even when its own centroid is too far.
+
+Where the swarm hovers: on the grid every HP is the centre of a free cube, and
+the reported coverage is that of those cube centres — the positions actually
+flown — never of the unsnapped centroids.  Greedy and exact choose directly
+among free cube centres (the swarm layer's, or for a column blocked there the
+nearest free layer of the band), so they need no snapping.  The grid-free
+variant :func:`select_hps_free` (used by the Fig. 3 experiment) places HPs
+anywhere in the plane.
+
+Coverage is horizontal: a GU is covered when its horizontal distance to an HP
+is ≤ r_s (r_s already accounts for the altitude h, eq. 4).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import deploy_methods as dm
+from .config import DeployConfig
+from .errors import ConfigError, CoverageError, SiteError, UnreachableError
+from .grid import Grid
+
+TOL_M = dm.TOL_M
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class CoverageReport:
+    """Coverage rate Υ (eq. 3) of a set of HPs, each GU counted once."""
+
+    rate: float              # Υ = covered_count / users (1.0 when there are no GUs)
+    covered: np.ndarray      # (M,) bool: GU m is within r_s of at least one HP
+    covers: np.ndarray       # (N, M) bool: HP n covers GU m (A_n = covers[n].sum())
+    users: int               # M
+    covered_count: int       # Σ covered, ≤ Σ_n A_n (a GU served by two HPs counts once)
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """The HPs the swarm will hover at and the coverage they actually give."""
+
+    hps_m: np.ndarray        # (N, 3) east, north, up (m, local frame) actually flown (cube centres on a grid)
+    cells: np.ndarray        # (N, 3) int cube index (i, j, k); -1 for the grid-free variant
+    coverage: CoverageReport  # of hps_m, the positions flown
+    method: str              # kmeans | greedy | exact
+    radius_m: float          # r_s used
+    threshold: float         # Υ_Th
+    raw_xy: np.ndarray       # (N, 2) the method's positions before snapping (centroids for kmeans)
+    moved: tuple = ()        # ((hp index, (e, n) from, (e, n) to, reason), ...) for relocated HPs
+
+    @property
+    def n_hps(self) -> int:
+        return int(self.hps_m.shape[0])
+
+
+def coverage_rate(users_xy: np.ndarray, hps_xy: np.ndarray, radius_m: float) -> CoverageReport:
+    """Coverage rate Υ, eq. (3): the fraction of GUs within horizontal distance r_s (m) of ≥ 1 HP.
+
+    ``users_xy`` (M, 2) and ``hps_xy`` (N, 2 or 3; only east/north used) in metres.
+    Each GU counts once however many HPs cover it.  "Within" allows a 1 µm
+    rounding tolerance (:data:`TOL_M`).
+    """
+    users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
+    hps = np.asarray(hps_xy, dtype=float)
+    hps = hps.reshape(-1, hps.shape[-1] if hps.ndim > 1 else 2)[:, :2]
+    d2 = (hps[:, None, 0] - users[None, :, 0]) ** 2 + (hps[:, None, 1] - users[None, :, 1]) ** 2
+    covers = d2 <= (float(radius_m) + TOL_M) ** 2
+    covered = covers.any(axis=0)
+    m = users.shape[0]
+    count = int(covered.sum())
+    return CoverageReport(rate=count / m if m else 1.0, covered=_frozen(covered), covers=_frozen(covers),
+                          users=m, covered_count=count)
+
+
+def required_covered(threshold: float, m: int) -> int:
+    """Fewest covered GUs out of ``m`` with covered / M ≥ Υ_Th (constraint C5)."""
+    return min(m, max(0, math.ceil(threshold * m - 1e-9)))
+
+
+def _check_inputs(users_xy, radius_m: float) -> np.ndarray:
+    users = np.asarray(users_xy, dtype=float)
+    if users.ndim != 2 or users.shape[1] != 2 or users.shape[0] == 0:
+        raise SiteError("deploy: no ground users (GUs) to cover: add 'user' points to the site or pass --users N")
+    if not np.isfinite(users).all():
+        raise SiteError("deploy: a ground user position is not finite; check the site's 'user' points")
+    if not (math.isfinite(radius_m) and radius_m > 0):
+        raise ConfigError(f"deploy: coverage radius r_s = {radius_m!r} m must be > 0 (--radius / radio.radius_m)")
+    return users
+
+
+def kmeans_centroids(users_xy: np.ndarray, n: int, cfg: DeployConfig, seed: int):
+    """Algorithm 1 steps 1–12: K-means of the GUs into ``n`` clusters → (centroids (n, 2) m, labels (M,))."""
+    from sklearn.cluster import KMeans
+    from sklearn.exceptions import ConvergenceWarning
+    from threadpoolctl import threadpool_limits
+
+    users = np.asarray(users_xy, dtype=float)
+    if n > users.shape[0]:
+        raise ConfigError(f"deploy: --hps {n} is more than the {users.shape[0]} GUs: K-means needs N <= M")
+    km = KMeans(n_clusters=n, n_init=cfg.n_init, max_iter=cfg.max_iter, random_state=seed)
+    # one thread: GU sets are small, OpenMP start-up dominates and a shared machine makes it erratic;
+    # it also makes the result independent of the core count
+    with warnings.catch_warnings(), threadpool_limits(limits=1):
+        warnings.simplefilter("ignore", ConvergenceWarning)   # duplicate GUs: fewer distinct points than N
+        km.fit(users)
+    return np.asarray(km.cluster_centers_, dtype=float), np.asarray(km.labels_, dtype=np.int64)
+
+
+# --------------------------------------------------------------------------- grid placement
+
+def _grid_columns(grid: Grid, k0: int):
+    """Free columns of the band: (i, j, k, off-layer flag); k = k0 if free there, else nearest free layer."""
+    free = ~np.asarray(grid.blocked, dtype=bool)
+    nz = free.shape[2]
+    layer = np.full(free.shape[:2], -1, dtype=np.int64)
+    for k in sorted(range(nz), key=lambda k: (abs(k - k0), -k), reverse=True):  # best rank written last
+        layer[free[:, :, k]] = k
+    i, j = np.nonzero(layer >= 0)
+    k = layer[i, j]
+    return i, j, k, (k != k0).astype(float)
+
+
+def _blocked_reason(grid: Grid, i: int, j: int, k0: int) -> str:
+    nx, ny, _ = grid.shape
+    if not (0 <= i < nx and 0 <= j < ny):
+        return "outside the grid"
+    top = float(grid.top_m[i, j])
+    if math.isinf(top) and top > 0:
+        return "over a no-fly zone"
+    if math.isfinite(top):
+        return f"inside an obstacle (ceiling {top:.1f} m incl. clearance, layer {grid.z_m[k0]:g} m)"
+    return "in a blocked cube"
+
+
+def _place_on_grid(centroids, labels, users, grid: Grid, k0: int, radius_m: float, search_m: float):
+    """Put each centroid on a free cube: its own cube at layer k0 if free, else the best free cube nearby.
+
+    A relocated HP goes to the free cube within ``search_m`` of its centroid —
+    first of the swarm layer k0, then of any layer of the band — that covers the
+    most GUs of its own cluster, ties broken by distance; no two HPs share a cube.
+    Returns (cells (N, 3), moved tuple); raises UnreachableError naming the cluster.
+    """
+    nx, ny, nz = grid.shape
+    free = ~np.asarray(grid.blocked, dtype=bool)
+    cells = np.zeros((len(centroids), 3), dtype=np.int64)
+    used = np.zeros(grid.shape, dtype=bool)
+    moved = []
+    r2 = (radius_m + TOL_M) ** 2
+    for n, (cx, cy) in enumerate(centroids):
+        ci, cj = (int(v) for v in grid.cell_of(cx, cy))
+        if 0 <= ci < nx and 0 <= cj < ny and free[ci, cj, k0] and not used[ci, cj, k0]:
+            cells[n] = (ci, cj, k0)
+            used[ci, cj, k0] = True
+            continue
+        if 0 <= ci < nx and 0 <= cj < ny and free[ci, cj, k0]:
+            reason = "in a cube already used by another HP"
+        else:
+            reason = _blocked_reason(grid, ci, cj, k0)
+        lo_i = max(0, int(math.floor((cx - search_m - grid.x0) / grid.cell_m)))
+        hi_i = min(nx - 1, int(math.floor((cx + search_m - grid.x0) / grid.cell_m)))
+        lo_j = max(0, int(math.floor((cy - search_m - grid.y0) / grid.cell_m)))
+        hi_j = min(ny - 1, int(math.floor((cy + search_m - grid.y0) / grid.cell_m)))
+        pick = None
+        if lo_i <= hi_i and lo_j <= hi_j:
+            ii, jj = np.meshgrid(np.arange(lo_i, hi_i + 1), np.arange(lo_j, hi_j + 1), indexing="ij")
+            ii, jj = ii.ravel(), jj.ravel()
+            ex, nn = grid.x0 + (ii + 0.5) * grid.cell_m, grid.y0 + (jj + 0.5) * grid.cell_m
+            dist = np.hypot(ex - cx, nn - cy)
+            mine = users[labels == n]
+            score = ((ex[:, None] - mine[None, :, 0]) ** 2 + (nn[:, None] - mine[None, :, 1]) ** 2 <= r2).sum(1)
+            for layers in ([k0], sorted(range(nz), key=lambda k: (abs(k - k0), -k))):
+                kk = np.full(ii.size, -1, dtype=np.int64)
+                for k in reversed(layers):
+                    ok = free[ii, jj, k] & ~used[ii, jj, k]
+                    kk[ok] = k
+                cand = np.flatnonzero((kk >= 0) & (dist <= search_m))
+                if cand.size:
+                    best = cand[np.lexsort((cand, dist[cand], -score[cand]))[0]]
+                    pick = (int(ii[best]), int(jj[best]), int(kk[best]))
+                    break
+        if pick is None:
+            raise UnreachableError(
+                f"deploy: cluster {n} (HP {n}, centroid east {cx:.1f} m, north {cy:.1f} m) is {reason} and no "
+                f"free cube of the {grid.z_m[0]:g}-{grid.z_m[-1]:g} m band lies within {search_m:g} m of it; "
+                "shrink the obstacle/no-fly zone, widen the grid (grid.margin_m), raise deploy.search_radius_m "
+                "or use --hp-method exact or greedy (they choose among free cubes only)")
+        cells[n] = pick
+        used[pick] = True
+        to = tuple(float(v) for v in grid.centre(pick[0], pick[1], pick[2])[:2])
+        moved.append((n, (float(cx), float(cy)), to, reason))
+    return cells, tuple(moved)
+
+
+def _centres(grid: Grid, cells: np.ndarray) -> np.ndarray:
+    e, n, u = grid.centre(cells[:, 0], cells[:, 1], cells[:, 2])
+    return np.stack([np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)], axis=1).reshape(-1, 3)
+
+
+# --------------------------------------------------------------------------- selection
+
+@dataclass(frozen=True)
+class _Where:
+    """Where HPs may go: on a grid (cube centres) or anywhere in the plane at ``altitude_m``."""
+
+    grid: Grid | None
+    k0: int
+    altitude_m: float
+    search_m: float
+    radius_m: float
+
+
+def _kmeans_hps(users, n, cfg, seed, where: _Where):
+    """Algorithm 1 with N = n clusters, placed (and relocated) on the grid → (hps_m, cells, raw_xy, moved)."""
+    cent, labels = kmeans_centroids(users, n, cfg, seed)
+    if where.grid is None:
+        hps = np.column_stack([cent, np.full(n, where.altitude_m)])
+        return hps, np.full((n, 3), -1, np.int64), cent, ()
+    cells, moved = _place_on_grid(cent, labels, users, where.grid, where.k0, where.radius_m, where.search_m)
+    return _centres(where.grid, cells), cells, cent, moved
+
+
+def _problem(users, radius_m: float, where: _Where, exact: bool):
+    """Candidate HP positions → (CoverProblem, (P, 3) positions, (P, 3) cells)."""
+    if where.grid is None:
+        pts = dm.circle_candidates(users, radius_m)
+        pos = np.column_stack([pts, np.full(len(pts), where.altitude_m)])
+        cells = np.full((len(pts), 3), -1, np.int64)
+        prefer = None
+    else:
+        i, j, k, prefer = _grid_columns(where.grid, where.k0)
+        cells = np.column_stack([i, j, k]).astype(np.int64)
+        pos = _centres(where.grid, cells)
+    return dm.build_problem(users, pos[:, :2], radius_m, prefer=prefer, drop_dominated=exact), pos, cells
+
+
+def _search_kmeans(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, need: int):
+    """Algorithm 1 for a fixed N, or N = 1, 2, … until Υ_Th → (solution or None, best (count, N), note)."""
+    if n_fixed is not None:
+        return _kmeans_hps(users, n_fixed, cfg, seed, where), None, ""
+    best, last_err = None, None
+    for n in range(1, min(cfg.max_hps, users.shape[0]) + 1):
+        try:
+            cand = _kmeans_hps(users, n, cfg, seed, where)
+        except UnreachableError as exc:
+            last_err = exc
+            continue
+        count = coverage_rate(users, cand[0], radius_m).covered_count
+        if count >= need:
+            return cand, None, ""
+        if best is None or count > best[0]:
+            best = (count, n)
+    return None, best, (f"; some N could not be placed: {last_err}" if last_err is not None else "")
+
+
+def _search_cover(users, radius_m, n_fixed, cfg: DeployConfig, where: _Where, need: int):
+    """Greedy or exact for a fixed N, or the fewest N reaching Υ_Th → (solution or None, best, note)."""
+    m = users.shape[0]
+    problem, pos, cells = _problem(users, radius_m, where, exact=(cfg.method == "exact"))
+    note = (f"; only {problem.coverable} of {m} GUs lie within r_s of a free cube"
+            if where.grid is not None and problem.coverable < m else "")
+    best = None
+    if n_fixed is not None:
+        chosen = (dm.greedy_sweep(problem, n_fixed)[-1] if cfg.method == "greedy"
+                  else dm.exact_max_cover(problem, n_fixed, cfg.time_limit_s))
+    elif cfg.method == "greedy":
+        chosen = None
+        for sel in dm.greedy_sweep(problem, cfg.max_hps):
+            count = dm.covered_count(problem, sel)
+            if count >= need:
+                chosen = sel
+                break
+            if best is None or count > best[0]:
+                best = (count, len(sel))
+    else:
+        chosen = dm.exact_fewest(problem, need, cfg.max_hps, cfg.time_limit_s)
+        if chosen is None:
+            sel = dm.exact_max_cover(problem, cfg.max_hps, cfg.time_limit_s)
+            best = (dm.covered_count(problem, sel), len(sel))
+    if chosen is None:
+        return None, best, note
+    src = problem.source[chosen]
+    return (pos[src], cells[src], pos[src, :2], ()), None, note
+
+
+def _select(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, enforce: bool) -> Deployment:
+    m = users.shape[0]
+    need = required_covered(cfg.threshold, m)
+    method = cfg.method
+    if method == "kmeans":
+        sol, best, note = _search_kmeans(users, radius_m, n_fixed, cfg, seed, where, need)
+    else:
+        sol, best, note = _search_cover(users, radius_m, n_fixed, cfg, where, need)
+    if sol is None:
+        count, n = best if best is not None else (0, 0)
+        raise CoverageError(
+            f"deploy: no N <= {cfg.max_hps} HPs reaches Υ_Th = {cfg.threshold:g} with --hp-method {method}: "
+            f"the best is Υ = {count / m:.3f} ({count}/{m} GUs) at N = {n}{note}; try a larger --radius, "
+            "a lower --threshold or a larger --max-hps (deploy.max_hps)")
+    hps, cell_idx, raw, moved = sol
+    report = coverage_rate(users, hps, radius_m)
+    dep = Deployment(hps_m=_frozen(hps), cells=_frozen(cell_idx), coverage=report, method=method,
+                     radius_m=float(radius_m), threshold=float(cfg.threshold), raw_xy=_frozen(raw), moved=moved)
+    if enforce and n_fixed is not None and report.covered_count < need:
+        raise CoverageError(
+            f"deploy: --hps {n_fixed} with --hp-method {method} gives Υ = {report.rate:.3f} "
+            f"({report.covered_count}/{m} GUs) < Υ_Th = {cfg.threshold:g}{note}; use more HPs (or omit --hps "
+            "to search the fewest), a larger --radius or a lower --threshold")
+    return dep
+
+
+def select_hps(users_xy: np.ndarray, grid: Grid, radius_m: float, altitude_m: float,
+               deploy_cfg: DeployConfig, seed: int, *, enforce_threshold: bool = True) -> Deployment:
+    """Choose the HPs on the grid (Algorithm 1 or a coverage method) and their coverage Υ (eq. 3).
+
+    GUs ``users_xy`` (M, 2) east/north m; coverage radius r_s ``radius_m``;
+    swarm altitude ``altitude_m`` (the grid layer nearest it is the swarm layer).
+    With ``deploy_cfg.hps`` = N uses N HPs (kmeans: exactly N clusters; greedy /
+    exact: at most N, an HP adding no GU is not flown); otherwise the fewest
+    N ≤ ``max_hps`` with Υ ≥ Υ_Th (C5).  Every HP is a free cube centre and the
+    coverage is that of those centres.  Raises CoverageError when Υ_Th is not
+    reached (for a fixed N only if ``enforce_threshold``), UnreachableError when a
+    K-means HP cannot be put on a free cube.
+    """
+    users = _check_inputs(users_xy, radius_m)
+    search = deploy_cfg.search_radius_m if deploy_cfg.search_radius_m is not None else float(radius_m)
+    where = _Where(grid=grid, k0=grid.layer_of(altitude_m), altitude_m=float(altitude_m), search_m=search,
+                   radius_m=float(radius_m))
+    return _select(users, float(radius_m), deploy_cfg.hps, deploy_cfg, seed, where, enforce_threshold)
+
+
+def select_hps_free(users_xy: np.ndarray, radius_m: float, n: int | None = None,
+                    cfg: DeployConfig | None = None, seed: int = 0, *, altitude_m: float = 0.0,
+                    enforce_threshold: bool = True) -> Deployment:
+    """Grid-free HP selection (no obstacles, HPs anywhere in the plane at ``altitude_m``), as in Fig. 3.
+
+    ``n`` fixes N (default ``cfg.hps``); None searches the fewest N reaching Υ_Th.
+    Greedy and exact use the GU positions and pairwise r_s-circle intersections
+    as candidates, a sufficient set for discs (see :mod:`gcs.deploy_methods`).
+    """
+    cfg = cfg or DeployConfig()
+    users = _check_inputs(users_xy, radius_m)
+    where = _Where(grid=None, k0=-1, altitude_m=float(altitude_m), search_m=0.0, radius_m=float(radius_m))
+    return _select(users, float(radius_m), cfg.hps if n is None else n, cfg, seed, where, enforce_threshold)
+
+
+def coverage_sweep(users_xy: np.ndarray, radius_m: float, n_max: int, cfg: DeployConfig,
+                   seed: int) -> np.ndarray:
+    """Grid-free best coverage Υ for N = 1 … n_max with ``cfg.method`` → (n_max,) rates (Fig. 3).
+
+    kmeans: Algorithm 1 with N clusters; greedy: its N-step result after
+    refinement; exact: the maximum-coverage MILP with N discs.  Each rate is
+    :func:`coverage_rate` of the positions returned.
+    """
+    users = _check_inputs(users_xy, radius_m)
+    m = users.shape[0]
+    if cfg.method == "kmeans":
+        return np.array([coverage_rate(users, kmeans_centroids(users, min(n, m), cfg, seed)[0], radius_m).rate
+                         for n in range(1, n_max + 1)])
+    where = _Where(grid=None, k0=-1, altitude_m=0.0, search_m=0.0, radius_m=float(radius_m))
+    problem, pos, _ = _problem(users, radius_m, where, exact=(cfg.method == "exact"))
+    if cfg.method == "greedy":
+        sels = dm.greedy_sweep(problem, n_max)
+    else:
+        sels = []
+        for n in range(1, n_max + 1):
+            if sels and dm.covered_count(problem, sels[-1]) == problem.coverable:
+                sels.append(sels[-1])      # everything coverable is covered: more discs cannot help
+            else:
+                sels.append(dm.exact_max_cover(problem, n, cfg.time_limit_s))
+    return np.array([coverage_rate(users, pos[problem.source[s]], radius_m).rate for s in sels])
