@@ -5,9 +5,10 @@ Run from the repository root:  ``/work/venv/bin/python bench/bench_grid.py``
 1. the paper's site (2000 m x 2000 m, Δl = 20 m, band 120-180 m):
    ``examples/paper_site.geojson`` if present, else a seeded synthetic
    equivalent (60 rotated box buildings, 10-200 m tall, one no-fly zone);
-2. Kawasaki real buildings (pybdshadow ``bd_demo.json``, 1,374 footprints,
-   BSD-3): Δl = 10 m, band 30-100 m, area = the footprints' bounding box,
-   home at a free point of it.
+2. Kawasaki real buildings: ``examples/kawasaki_site.geojson`` (pybdshadow
+   ``bd_demo.json``, 1,374 footprints, BSD-3, see NOTICE; built by
+   ``examples/make_kawasaki_site.py``): Δl = 10 m, band 30-100 m, area = the
+   footprints' bounding box, 50 GUs, one 60 m no-fly disc.
 
 Peak memory is Python-level (tracemalloc: numpy arrays and shapely objects'
 Python side; GEOS's C heap is not traced) and the process's max RSS.
@@ -36,10 +37,10 @@ sys.path.insert(0, str(ROOT))
 from gcs.config import GridConfig                        # noqa: E402
 from gcs.geo import LocalFrame                           # noqa: E402
 from gcs.grid import build_grid, estimate_grid_bytes     # noqa: E402
-from gcs.site import NoFlyZone, Obstacle, Site, load_site, parse_site  # noqa: E402
+from gcs.site import NoFlyZone, Obstacle, Site, load_site  # noqa: E402
 
 PAPER_SITE = ROOT / "examples" / "paper_site.geojson"
-KAWASAKI = Path("/work/shared/data/buildings/bd_demo.json")
+KAWASAKI = ROOT / "examples" / "kawasaki_site.geojson"
 
 
 def synthetic_paper_site(seed: int = 0) -> Site:
@@ -55,32 +56,6 @@ def synthetic_paper_site(seed: int = 0) -> Site:
     return Site(source="synthetic-paper-site", frame=LocalFrame(35.0, 139.0), home_lat=35.0, home_lon=139.0,
                 area=box(0, 0, 2000, 2000), users=np.zeros((0, 2)), user_ids=(),
                 obstacles=tuple(obstacles), nofly=nofly)
-
-
-def kawasaki_site() -> Site:
-    """bd_demo.json buildings as obstacles, the footprints' bbox as area, home at a free corner point."""
-    data = json.loads(KAWASAKI.read_text(encoding="utf-8"))
-    shapes = shapely.from_geojson([json.dumps(f["geometry"]) for f in data["features"]])
-    # 3 of the 1,374 footprints self-intersect, which load_site rightly refuses: repair them here
-    bad = ~shapely.is_valid(shapes)
-    shapes[bad] = shapely.make_valid(shapes[bad], method="structure", keep_collapsed=False)
-    feats = [{"type": "Feature", "properties": dict(f["properties"], role="obstacle"),
-              "geometry": json.loads(shapely.to_geojson(g))} for f, g in zip(data["features"], shapes)]
-    print(f"Kawasaki: repaired {int(bad.sum())} self-intersecting footprints with make_valid (structure)")
-    x0, y0, x1, y1 = shapely.total_bounds(shapes)
-    tree = shapely.STRtree(shapes)
-    home = None
-    for fx in np.linspace(0.01, 0.99, 50):               # first free point along the south edge
-        p = Point(x0 + fx * (x1 - x0), y0 + 0.01 * (y1 - y0))
-        if len(tree.query(p, predicate="intersects")) == 0:
-            home = p
-            break
-    area = {"type": "Feature", "properties": {"role": "area", "name": "Kawasaki bd_demo bbox"},
-            "geometry": json.loads(shapely.to_geojson(box(x0, y0, x1, y1)))}
-    home_f = {"type": "Feature", "properties": {"role": "home"},
-              "geometry": {"type": "Point", "coordinates": [home.x, home.y]}}
-    doc = {"type": "FeatureCollection", "features": [area, home_f] + feats}
-    return parse_site(doc, source=str(KAWASAKI), users=50, seed=0)
 
 
 def measure(label: str, site: Site, cfg: GridConfig) -> None:
@@ -122,10 +97,10 @@ def main() -> None:
         site, label = synthetic_paper_site(), "synthetic paper site (examples/paper_site.geojson absent)"
     measure(label, site, GridConfig())
     t = time.perf_counter()
-    kawa = kawasaki_site()
+    kawa = load_site(KAWASAKI)
     load_s = time.perf_counter() - t
-    print(f"Kawasaki site prepared, parsed and projected in {load_s * 1e3:.0f} ms")
-    measure("Kawasaki bd_demo.json", kawa,
+    print(f"Kawasaki site read, parsed and projected in {load_s * 1e3:.0f} ms")
+    measure(KAWASAKI.name, kawa,
             dataclasses.replace(GridConfig(), cell_m=10.0, alt_min_m=30.0, alt_max_m=100.0))
     print(f"process max RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
 
