@@ -95,13 +95,23 @@ def _home_cell(grid: Grid, k: int) -> tuple[int, int, int]:
     return int(free[best, 0]), int(free[best, 1]), int(k)
 
 
-def _spot_ok(site: Site, clearance_m: float) -> Callable[[np.ndarray], bool]:
-    """Launch spots must stand clear of every obstacle (by the clearance) and outside no-fly zones."""
+def _spot_ok(site: Site, world: Grid, formation: Formation, track: np.ndarray,
+             clearance_m: float) -> Callable[[np.ndarray], bool]:
+    """Launch spots must stand clear of every obstacle (by the clearance) and outside no-fly zones,
+    and each UAV's level transit between its spot and its slot must be clear too."""
     shapes = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
+    tree = shapely.STRtree(shapes) if shapes else None
+    tracks = tracks_for(track, formation)
 
     def accept(spots: np.ndarray) -> bool:
         pts = shapely.points(np.asarray(spots, dtype=float))
-        return all(float(shapely.distance(p, s)) >= clearance_m for p in pts for s in shapes)
+        if tree is not None and len(tree.query(pts, predicate="dwithin", distance=clearance_m)[0]):
+            return False
+        for (e, n), t in zip(np.asarray(spots, dtype=float), tracks):
+            if not (segment_is_clear(world, (e, n, t[0, 2]), t[0]) and
+                    segment_is_clear(world, t[-1], (e, n, t[-1, 2]))):
+                return False
+        return True
     return accept
 
 
@@ -143,9 +153,9 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
     tick = (lambda d, t: progress("route", d, t)) if progress else None
     route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
     track = route.polyline_m
-    accept = _spot_ok(site, cfg.grid.clearance_m)
     try:
-        paths, spots, sep = _flights(site, cfg, formation, track, accept)
+        paths, spots, sep = _flights(site, cfg, formation, track,
+                                     _spot_ok(site, world, formation, track, cfg.grid.clearance_m))
     except SafetyError:
         if np.ptp(track[:, 2]) == 0:
             raise
@@ -155,7 +165,8 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         home = _home_cell(planning, 0)
         route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
         track = route.polyline_m
-        paths, spots, sep = _flights(site, cfg, formation, track, accept)
+        paths, spots, sep = _flights(site, cfg, formation, track,
+                                     _spot_ok(site, world, formation, track, cfg.grid.clearance_m))
     verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
     missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
                                    uav=formation.name(u))

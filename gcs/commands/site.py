@@ -25,7 +25,8 @@ def site_summary(site, cfg) -> dict:
 
     tallest = max(site.obstacles, key=lambda o: o.height_m, default=None)
     nx, ny, nz = grid_dimensions(site, cfg.grid)
-    budget = link_budget(cfg.radio)
+    alt = min(max(cfg.radio.altitude_m, cfg.grid.alt_min_m), cfg.grid.alt_max_m)  # h inside the band
+    budget = link_budget(cfg.radio, alt)
     return {
         "site": site.source,
         "home": {"lat": site.home_lat, "lon": site.home_lon},
