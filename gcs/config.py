@@ -118,7 +118,7 @@ class TrajectoryConfig:
     star_epsilon: float = _spec(0.0, lo=0.0, hi=1.0, doc="ε*(0) of qlutp*, decays like ε(ep)")
     star_potential: str = _spec("bfs", choices=("bfs", "manhattan", "none"),
                                 doc="shaping potential of qlutp*: exact BFS distance, Manhattan, or none")
-    star_replay: int = _spec(1, lo=0, hi=1000, doc="qlutp*: backward replays of each episode (Dyna-style planning)")
+    star_replay: int = _spec(1, lo=0, hi=1000, doc="qlutp*: backward sweeps over each episode's cubes (Dyna-style)")
     star_mask: bool = _spec(True, doc="qlutp*: never choose a move into an obstacle or out of the grid")
     star_lookahead: bool = _spec(True, doc="qlutp*: back up all 6 moves of the current cube before each move")
     star_ties: str = _spec("heuristic", choices=("heuristic", "random"),
