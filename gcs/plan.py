@@ -130,8 +130,21 @@ def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearan
                                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
             elif not segment_is_clear(world, p, q):
                 raise SafetyError(f"{formation.name(u)}: segment ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) → "
-                                  f"({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f}) m leaves the band or cuts an obstacle's "
-                                  "clearance or a no-fly zone")
+                                  f"({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f}) m {_blocker(site, p, q, clearance_m)}")
+
+
+def _blocker(site: Site, p, q, clearance_m: float) -> str:
+    """What a refused segment runs into: the nearest no-fly zone or obstacle standing high enough."""
+    line = shapely.LineString([p[:2], q[:2]])
+    low = min(p[2], q[2])
+    near = [(float(shapely.distance(line, z.footprint)), f"no-fly zone feature {z.index}") for z in site.nofly]
+    near += [(float(shapely.distance(line, o.footprint)), f"obstacle feature {o.index} ({o.height_m:g} m)")
+             for o in site.obstacles if o.height_m + clearance_m > low]
+    near = [(d, w) for d, w in near if d < clearance_m]
+    if not near:
+        return "leaves the grid or the altitude band"
+    d, what = min(near)
+    return f"comes {d:.1f} m from {what}, inside the {clearance_m:g} m clearance"
 
 
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
