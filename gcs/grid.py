@@ -2,8 +2,10 @@
 
 Horizontal cube centres are ``x0 + (i + 0.5)·Δl`` (east) and ``y0 + (j + 0.5)·Δl``
 (north) over the area's bounding box grown by ``margin_m + extra_margin_m`` on
-every side, ``N = ceil(L / Δl)`` per axis (eq. 1; a quotient within 1e-9 of a
-whole number is taken as that number, so float noise adds no column).
+every side, ``N = ceil(L / Δl)`` per axis (eq. 1; a quotient within 0.1 % of a
+cell above a whole number is taken as that number, so the centimetre of
+projection round-off at the corners of a 2 km area adds no column: the far
+edge of the grid may then fall ≤ 0.1 % of a cell short of the bounding box).
 Vertically the grid holds only the usable layers: centres at
 ``alt_min + k·Δl`` for k = 0 … N_z−1, every centre inside [alt_min, alt_max],
 i.e. ``N_z = floor((alt_max − alt_min) / Δl) + 1`` — eq. (1)'s
@@ -116,9 +118,12 @@ class Grid:
 
 # ---------------------------------------------------------------- layout, eq. (1)
 
+_COUNT_TOL = 1e-3
+
+
 def _count(length_m: float, cell_m: float) -> int:
-    """ceil(L / Δl), at least 1, ignoring float noise below 1e-9 of a cell."""
-    return max(1, math.ceil(length_m / cell_m - _EPS))
+    """ceil(L / Δl), at least 1, ignoring an excess below 0.1 % of a cell (projection round-off)."""
+    return max(1, math.ceil(length_m / cell_m - _COUNT_TOL))
 
 
 def _layers(grid_cfg: GridConfig, cell_m: float) -> np.ndarray:

@@ -197,6 +197,22 @@ def _flights(site, cfg, formation, track, accept):
     if not accept(spots):
         raise SafetyError("launch spots: a spot stands within the clearance of an obstacle or in a no-fly zone; "
                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
+    _check_a2a_at_launch(formation, spots, track)
     paths = swarm_paths(track, formation, spots)
     sep = check_separation(paths, formation)
     return paths, spots, sep
+
+
+def _check_a2a_at_launch(formation: Formation, spots: np.ndarray, track: np.ndarray) -> None:
+    """C3 (eq. 8) must hold at every nav point, take-off and landing included, not only in the slot."""
+    limit = formation.a2a_range_m - formation.a2a_margin_m
+    up = formation.offsets_m[:, 2]
+    for end in (track[0, 2], track[-1, 2]):
+        head = np.array([*spots[0], end])
+        for u in range(1, formation.size):
+            d = float(np.linalg.norm(np.array([*spots[u], end + up[u]]) - head))
+            if d > limit + 1e-6:
+                raise SafetyError(f"{formation.name(u)}: its launch spot is {d:.1f} m from the head's at the top "
+                                  f"of the climb, beyond the A2A range r_ij = {formation.a2a_range_m:.1f} m minus "
+                                  f"margin {formation.a2a_margin_m:g} m (C3): lower swarm.launch_spacing_m or give "
+                                  "swarm.launch_spots_m")

@@ -61,10 +61,15 @@ def paper_scenario(*, users: int = 40, seed: int = 0, lat: float = DEFAULT_LAT, 
     gus = uniform_points(area, users, rng)
     home = _home(inner, footprints + zones, rng)
 
-    shapes = np.array([area, *zones, *footprints], dtype=object)
-    lonlat_shapes = frame.geometry_to_geodetic(shapes)
-    gus_ll = frame.local_to_lonlat(gus)
+    # Project from the frame centred on home, the one the site is read in: a square drawn in the
+    # centre's frame is rotated there by the meridian convergence (~1e-4 rad over 1 km at 35°),
+    # which would widen its bounding box by ~10 cm and add a grid column.
     home_ll = frame.local_to_lonlat(np.array([home]))[0]
+    home_frame = LocalFrame(float(home_ll[1]), float(home_ll[0]))
+    hx, hy = home
+    shapes = shapely.transform(np.array([area, *zones, *footprints], dtype=object), lambda c: c - (hx, hy))
+    lonlat_shapes = home_frame.geometry_to_geodetic(shapes)
+    gus_ll = home_frame.local_to_lonlat(np.asarray(gus) - (hx, hy))
 
     feats = [_feature({"role": "area", "name": f"paper scenario {side_m:g} m × {side_m:g} m"},
                       _polygon_json(lonlat_shapes[0])),

@@ -8,6 +8,7 @@ directory is written atomically; the same plan gives the same bytes.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -65,10 +66,11 @@ def manifest(plan) -> dict:
                    "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m},
         "route": {"planner": route.planner, "method": route.method, "length_m": _r(route.length_m),
                   "steps": route.steps, "exact_steps": route.exact_steps, "legs": legs,
-                  "separation_m": _r(plan.separation_m)},
+                  "separation_m": _r(plan.separation_m) if np.isfinite(plan.separation_m) else None},
         "mission": {"template": plan.template.name, "autopilot": plan.autopilot,
                     "cruise_speed_m_s": plan.template.cruise_speed_m_s, "dwell_s": plan.template.dwell_s,
                     "max_items": plan.template.max_items(plan.autopilot)},
+        "radio": dataclasses.asdict(cfg.radio),
         "seed": cfg.seed,
         "uavs": uavs,
     }

@@ -39,9 +39,12 @@ def test_area_is_a_2000_m_square_centred_on_the_requested_point():
     s = parse_site(data)
     assert s.area.area == pytest.approx(4.0e6, rel=1e-5)
     assert shapely.minimum_rotated_rectangle(s.area).area == pytest.approx(4.0e6, rel=1e-5)
+    # axis-aligned in the home frame the site is read in, so the grid is exactly 100 x 100 cells
+    minx, miny, maxx, maxy = s.area.bounds
+    assert maxx - minx == pytest.approx(2000.0, abs=1e-3) and maxy - miny == pytest.approx(2000.0, abs=1e-3)
     e, n = s.frame.to_local(18.4, -33.9)
-    c = s.area.centroid
-    assert abs(c.x - e) < 0.01 and abs(c.y - n) < 0.01
+    c = s.area.centroid          # the centre moves by the frames' few-centimetre convergence only
+    assert abs(c.x - e) < 0.05 and abs(c.y - n) < 0.05
 
 
 def test_users_default_to_40_from_a_seeded_ppp_inside_the_area(site):

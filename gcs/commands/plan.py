@@ -72,7 +72,7 @@ def summary(plan, files: list[str], out: str, seconds: float) -> dict:
         "route_steps": route.steps, "exact_steps": route.exact_steps, "planner": route.planner,
         "method": route.method, "flight_time_s": round(max(flight_s), 1),
         "items_per_uav": {f"uav{s}": len(m.items) for s, m in zip(plan.formation.sysids, plan.missions)},
-        "separation_m": round(plan.separation_m, 2), "files": files, "seconds": round(seconds, 2),
+        "separation_m": round(plan.separation_m, 2) if plan.formation.size > 1 else None, "files": files, "seconds": round(seconds, 2),
     }
 
 
@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
               f"flight time    {s['flight_time_s'] / 60:.1f} min at {plan.template.cruise_speed_m_s:g} m/s "
               f"incl. {plan.template.dwell_s:g} s per HP\n"
               f"items per UAV  {items}\n"
-              f"separation     {s['separation_m']:.1f} m between the closest two UAV paths\n"
+              + (f"separation     {s['separation_m']:.1f} m between the closest two UAV paths\n"
+                 if s["separation_m"] is not None else "separation     one UAV, nothing to keep apart\n") +
               f"wrote          {len(files)} files to {args.out}")
     return 0

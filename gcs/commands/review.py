@@ -1,0 +1,48 @@
+"""``gcs review DIR``: check a written plan independently, print the checks, write the HTML report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("review", help="check a plan directory and write its HTML report",
+                       description="Read the files `gcs plan` wrote (not the planner's memory), check obstacles, "
+                                   "no-fly zones, the band, A2A range (C3), separation, coverage (C5), the link "
+                                   "budget, item limits, endurance, the way home and the formation; print the "
+                                   "checks and write a self-contained HTML report. Exit 1 if a check fails.")
+    p.add_argument("dir", metavar="DIR", help="plan directory written by gcs plan --out DIR")
+    p.add_argument("--out", metavar="FILE.html", default=None, help="report file (default DIR/review.html)")
+    p.add_argument("--endurance-s", dest="endurance_s", type=float, default=None, metavar="S",
+                   help="usable flight time in seconds, reserve deducted (default: the mission template's "
+                        "endurance_s less its reserve)")
+    p.add_argument("--no-html", action="store_true", help="print the checks only, write no report")
+    p.set_defaults(func=run)
+
+
+def format_table(review) -> str:
+    """The checks as an aligned text table: check, PASS/FAIL, figure; then the details of failed checks."""
+    rows = [(c.name, "PASS" if c.passed else "FAIL", c.figure) for c in review.checks]
+    w0 = max(len("check"), *(len(r[0]) for r in rows))
+    lines = [f"{'check':<{w0}}  result  figure", f"{'-' * w0}  ------  {'-' * 40}"]
+    lines += [f"{a:<{w0}}  {b:<6}  {c}" for a, b, c in rows]
+    for c in review.checks:
+        if not c.passed and c.detail:
+            lines.append(f"  {c.name}: {c.detail}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..review import review_plan, write_report
+
+    review = review_plan(args.dir, endurance_s=args.endurance_s)
+    print(format_table(review))
+    if not args.no_html:
+        path = write_report(review, args.out)
+        print(f"report         {path}")
+    n = len(review.failed)
+    print(f"review         {'PASS' if review.passed else 'FAIL'}: {len(review.checks) - n} of "
+          f"{len(review.checks)} checks passed")
+    sys.stdout.flush()
+    return 0 if review.passed else 1
