@@ -132,6 +132,23 @@ def manhattan_steps(shape: tuple[int, int, int], goal_cell) -> np.ndarray:
     return (np.abs(ii - g[0]) + np.abs(jj - g[1]) + np.abs(kk - g[2])).ravel().astype(np.int64)
 
 
+_LINE_SCALE = 1 << 20    # tie key = Manhattan · 2^20 + 1000 · distance to the start–goal line (cells)
+
+
+def tie_keys(shape: tuple[int, int, int], start_cell, goal_cell) -> np.ndarray:
+    """Integer tie-break key per cube (flat order): Manhattan steps to the goal, then nearness to the
+    straight line start → goal.  Among equally good moves this keeps the learnt path close to the
+    line, as the exact search does, so that smoothing shortcuts it as well."""
+    ii, jj, kk = np.indices(shape)
+    c = np.stack([ii, jj, kk], axis=-1).reshape(-1, 3).astype(np.float64)
+    a, b = np.asarray(start_cell, dtype=np.float64), np.asarray(goal_cell, dtype=np.float64)
+    ab = b - a
+    t = np.clip((c - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    line = np.linalg.norm(c - (a + t[:, None] * ab), axis=1)
+    near = np.minimum(np.round(line * 1000.0), _LINE_SCALE - 1).astype(np.int64)
+    return manhattan_steps(shape, goal_cell) * _LINE_SCALE + near
+
+
 @dataclass(frozen=True)
 class _Settings:
     alpha: float
@@ -189,7 +206,7 @@ def train_leg(grid: Grid, start_cell, goal_cell, cfg: TrajectoryConfig, method: 
     manhattan = manhattan_steps(shape, goal)
     h = np.where(dist >= 0, dist, n_free) if st.shaping == "bfs" else manhattan
     phi = potential(h, st.gamma, grid.cell_m) if st.shaping != "none" else np.zeros(nxt.shape[0])
-    tie_h = manhattan if st.tie_mode != K.TIE_RANDOM else np.zeros(1, dtype=np.int64)
+    tie_h = tie_keys(shape, start, goal) if st.tie_mode != K.TIE_RANDOM else np.zeros(1, dtype=np.int64)
 
     q = np.zeros((nxt.shape[0], N_ACTIONS), dtype=np.float64)
     if st.mask:
