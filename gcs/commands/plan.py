@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
+from ..progress import ProgressBar
 from ._common import PLAN_FLAGS, add_config_flags, config_from_args
 
 FLAGS = PLAN_FLAGS + (
@@ -36,28 +37,6 @@ def add_parser(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     add_config_flags(p, FLAGS)
     p.set_defaults(func=run)
-
-
-class _Progress:
-    """One-line progress on a terminal; silent with --quiet or when stderr is not a TTY."""
-
-    def __init__(self, enabled: bool):
-        self.enabled = enabled
-
-    def stage(self, text: str) -> None:
-        if self.enabled:
-            sys.stderr.write(f"\r\033[K{text}")
-            sys.stderr.flush()
-
-    def __call__(self, what: str, done: int, total: int) -> None:
-        width = 24
-        fill = int(width * done / max(total, 1))
-        self.stage(f"{what:8s} [{'#' * fill}{'.' * (width - fill)}] {done}/{total}")
-
-    def done(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\r\033[K")
-            sys.stderr.flush()
 
 
 def summary(plan, files: list[str], out: str, seconds: float) -> dict:
@@ -90,8 +69,8 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     cfg = config_from_args(args, FLAGS)
     template = load_template(args.template)
-    prog = _Progress(enabled=not args.quiet and not args.json and sys.stderr.isatty())
-    prog.stage("reading the site")
+    bar = ProgressBar("route", unit="legs", quiet=args.quiet or args.json)
+    bar.message("reading the site")
     site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed)
     try:
         site_bytes = Path(args.area).read_bytes()
@@ -100,11 +79,12 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet and not args.json:
         for w in site.warnings:
             print(f"warning: {w}", file=sys.stderr)
-    prog.stage("planning")
-    plan = make_plan(site, cfg, template, args.autopilot, progress=prog)
-    prog.stage("writing")
+    bar.message("planning: grids, hovering points")
+    plan = make_plan(site, cfg, template, args.autopilot,
+                     progress=lambda what, done, total: bar.update(done, total, label=what))
+    bar.message("writing")
     files = write_plan_dir(plan, args.out, site_bytes)
-    prog.done()
+    bar.close()
     s = summary(plan, files, args.out, time.perf_counter() - t0)
     if args.json:
         print(json.dumps(s, indent=2))

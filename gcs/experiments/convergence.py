@@ -29,6 +29,7 @@ from ..config import DeployConfig, GridConfig, TrajectoryConfig
 from ..errors import ConfigError, UnreachableError
 from ..grid import Grid
 from ..output import write_atomic
+from ..progress import ProgressBar
 
 from ..trajectory.qlearning import METHODS, LegResult, train_leg
 
@@ -186,7 +187,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run the convergence experiment and write DIR/convergence.csv and DIR/convergence.png."""
-    import sys
 
     if args.seeds < 1:
         raise ConfigError(f"--seeds {args.seeds}: give at least 1 seed")
@@ -196,18 +196,10 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--episodes {args.episodes}: give at least 1 episode")
         cfg = TrajectoryConfig(episodes=args.episodes)
     total = args.seeds * len(METHODS) * (N_HPS + 1)
-    done = [0]
-    show = not getattr(args, "quiet", False) and sys.stderr.isatty()
+    bar = ProgressBar("convergence", total, "legs", quiet=getattr(args, "quiet", False))
 
-    def tick():
-        done[0] += 1
-        if show:
-            bar = "#" * (30 * done[0] // total)
-            print(f"\rconvergence [{bar:<30}] {done[0]}/{total} legs", end="", file=sys.stderr, flush=True)
-
-    rows, optimum = convergence_rows(args.seeds, cfg, on_leg=tick)
-    if show:
-        print(file=sys.stderr)
+    rows, optimum = convergence_rows(args.seeds, cfg, on_leg=bar.tick)
+    bar.close()
     out = Path(args.out)
     write_csv(out / "convergence.csv", rows)
     plot(out / "convergence.png", rows, cfg.episodes, optimum)

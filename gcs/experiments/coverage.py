@@ -26,12 +26,12 @@ import argparse
 import csv
 import dataclasses
 import io
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from ..output import write_atomic
+from ..progress import ProgressBar
 from ..config import DeployConfig
 from ..deploy import coverage_sweep, required_covered
 from ..errors import ConfigError
@@ -175,18 +175,11 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--seeds {args.seeds}: give at least 1 seed")
     methods = list(dict.fromkeys(args.methods))
     quiet = getattr(args, "quiet", False)
-    total, done = len(USERS) * args.seeds * len(methods), [0]
-    show = not quiet and sys.stderr.isatty()
+    total = len(USERS) * args.seeds * len(methods)
+    bar = ProgressBar("coverage", total, "runs", quiet=quiet)
 
-    def tick():
-        done[0] += 1
-        if show:
-            bar = "#" * (30 * done[0] // total)
-            print(f"\rcoverage [{bar:<30}] {done[0]}/{total} runs", end="", file=sys.stderr, flush=True)
-
-    rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=tick)
-    if show:
-        print(file=sys.stderr)
+    rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=bar.tick)
+    bar.close()
     summary = summarise(rows, fewest, methods)
     out = Path(args.out)
     write_csv(out / "coverage.csv", rows)

@@ -41,6 +41,7 @@ from ..config import DeployConfig, GridConfig, TrajectoryConfig
 from ..errors import ConfigError, InputError, UnreachableError
 from ..grid import Grid
 from ..output import write_atomic
+from ..progress import ProgressBar
 from ..trajectory.qlearning import METHODS as LEARNT, train_leg
 
 CSV_COLUMNS = ("method", "hps", "seed", "steps", "length_m", "reached")
@@ -324,18 +325,10 @@ def run(args: argparse.Namespace) -> int:
         cfg = TrajectoryConfig(episodes=args.episodes)
     quiet = getattr(args, "quiet", False)
     total = args.seeds * len(args.hps_sets) * len(METHODS)
-    done = [0]
-    show = not quiet and sys.stderr.isatty()
+    bar = ProgressBar("trajectory", total, "tours", quiet=quiet)
 
-    def tick():
-        done[0] += 1
-        if show:
-            bar = "#" * (30 * done[0] // total)
-            print(f"\rtrajectory [{bar:<30}] {done[0]}/{total} tours", end="", file=sys.stderr, flush=True)
-
-    results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, on_tour=tick)
-    if show:
-        print(file=sys.stderr)
+    results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, on_tour=bar.tick)
+    bar.close()
     if not results:
         raise UnreachableError("experiment trajectory: no tour could be planned: " + "; ".join(skipped))
     out = Path(args.out)

@@ -1,0 +1,47 @@
+"""Progress display: one line on a terminal, nothing with ``--quiet`` or when stderr is not a TTY."""
+
+from __future__ import annotations
+
+import sys
+from typing import TextIO
+
+
+class ProgressBar:
+    """``label [#####.....] done/total unit`` redrawn in place on stderr."""
+
+    def __init__(self, label: str, total: int = 0, unit: str = "", *, quiet: bool = False,
+                 stream: TextIO | None = None, width: int = 30):
+        self.stream = stream or sys.stderr
+        self.enabled = not quiet and self.stream.isatty()
+        self.label, self.total, self.unit, self.width, self.done = label, total, unit, width, 0
+        self._drawn = False
+
+    def update(self, done: int, total: int | None = None, label: str | None = None) -> None:
+        """Show ``done`` of ``total`` (optionally under a new label)."""
+        self.done = done
+        self.total = self.total if total is None else total
+        self.label = self.label if label is None else label
+        if self.enabled:
+            fill = self.width * min(done, self.total) // max(self.total, 1)
+            self.stream.write(f"\r\033[K{self.label} [{'#' * fill}{'.' * (self.width - fill)}] "
+                              f"{done}/{self.total} {self.unit}".rstrip())
+            self.stream.flush()
+            self._drawn = True
+
+    def tick(self, *_args) -> None:
+        """One more step done (usable as a callback: extra arguments are ignored)."""
+        self.update(self.done + 1)
+
+    def message(self, text: str) -> None:
+        """Replace the bar with a short status text."""
+        if self.enabled:
+            self.stream.write(f"\r\033[K{text}")
+            self.stream.flush()
+            self._drawn = True
+
+    def close(self) -> None:
+        """Erase the line."""
+        if self.enabled and self._drawn:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+        self._drawn = False

@@ -1,0 +1,29 @@
+"""The progress bar draws only on a terminal and never with --quiet."""
+
+import io
+
+from gcs.progress import ProgressBar
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_bar_draws_on_a_terminal_and_erases_itself():
+    out = _Tty()
+    bar = ProgressBar("route", 4, "legs", stream=out, width=8)
+    bar.tick()
+    bar.tick()
+    assert "route [####....] 2/4 legs" in out.getvalue()
+    bar.close()
+    assert out.getvalue().endswith("\r\033[K")
+
+
+def test_bar_is_silent_when_quiet_or_not_a_terminal():
+    for stream, quiet in ((_Tty(), True), (io.StringIO(), False)):
+        bar = ProgressBar("x", 3, stream=stream, quiet=quiet)
+        bar.tick()
+        bar.message("hello")
+        bar.close()
+        assert stream.getvalue() == ""
