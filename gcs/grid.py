@@ -26,9 +26,10 @@ segments per quarter circle), so polygonal arcs never cut inside it.
 
 Memory (:func:`estimate_grid_bytes`): ``blocked`` is 1 byte per cube and
 ``top_m`` 8 bytes per column; a planner over the grid needs about
-:data:`PLANNER_BYTES_PER_CUBE` more per cube (a six-action float64 Q-table,
-eq. 17-19: 48 B, plus a float64 distance, an int64 predecessor and a bool
-closed flag for A*/Dijkstra: 17 B).  Grids estimated above
+:data:`PLANNER_BYTES_PER_CUBE` more per cube, the peak measured while training
+a QLUTP leg (``bench/bench_qlearning.py``): the six-action float64 Q-table
+(eq. 17-19, 48 B), the int32 transition table (24 B), the potential and BFS
+fields (16 B), and the temporaries of the exact search.  Grids estimated above
 ``grid.max_memory_mb`` are refused before anything is allocated.
 """
 
@@ -43,7 +44,7 @@ import shapely
 from .config import GridConfig
 from .errors import ConfigError, GridTooLargeError, SiteError
 
-PLANNER_BYTES_PER_CUBE = 6 * 8 + 8 + 8 + 1   # Q-table (6 actions) + distance + predecessor + closed flag
+PLANNER_BYTES_PER_CUBE = 130                  # measured peak of one QLUTP leg's training, per cube
 _QUAD_SEGS = 8                                # buffer segments per quarter circle
 _CHUNK = 1 << 17                              # candidate cells tested per vectorised batch
 _EPS = 1e-9
