@@ -58,6 +58,7 @@ class SwarmPlan:
     paths_m: tuple[np.ndarray, ...]   # whole flight of every UAV (spot → … → spot)
     separation_m: float          # least distance between any two UAVs' paths
     missions: tuple[Mission, ...]
+    return_note: str = ""        # how the way home was chosen when the template asks for RTL
 
     @property
     def hp_order(self) -> tuple[int, ...]:
@@ -150,10 +151,6 @@ def _blocker(site: Site, p, q, clearance_m: float) -> str:
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
-    if template.return_mode == "rtl" and cfg.swarm.tails > 0:
-        raise SafetyError(f"template {template.name}: return_mode = 'rtl' sends every UAV home at the same RTL "
-                          "altitude on a straight line, which breaks separation in a swarm; use "
-                          "return_mode = 'planned'")
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
     world = build_grid(site, cfg.grid, extra_margin_m=formation_radius_m(formation))
     planning = _planning_grid(site, cfg, formation)
@@ -180,12 +177,42 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         track = route.polyline_m
         paths, spots, sep = _flights(site, cfg, formation, track,
                                      _spot_ok(site, world, formation, track, cfg.grid.clearance_m))
+    rtl, rtl_note = False, ""
+    if template.return_mode == "rtl":
+        rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, track, route.hp_vertex, spots)
+        if rtl:
+            paths, sep = rtl_paths, check_separation(rtl_paths, formation)
     verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
     missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
-                                   uav=formation.name(u))
+                                   uav=formation.name(u), rtl=rtl)
                      for u, t in enumerate(tracks_for(track, formation)))
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
-                     route, spots, tuple(paths), sep, missions)
+                     route, spots, tuple(paths), sep, missions, rtl_note)
+
+
+def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, track: np.ndarray,
+                hp_vertex, spots: np.ndarray) -> tuple[bool, str, list[np.ndarray]]:
+    """Whether every UAV may end with RTL: a straight line home at its own level, clear of everything.
+
+    ArduCopter's RTL returns at the current altitude when it is above RTL_ALT, so each UAV keeps
+    its own cruise level on the way home provided RTL_ALT is at most the lowest level.
+    """
+    levels = track[:, 2].min() + formation.offsets_m[:, 2]
+    if template.rtl_alt_m is not None and template.rtl_alt_m > levels.min() + 1e-6:
+        raise SafetyError(f"template {template.name}: rtl_alt_m = {template.rtl_alt_m:g} m is above the lowest "
+                          f"cruise level ({levels.min():g} m): RTL would climb the UAVs to one common altitude "
+                          "and break their separation; lower rtl_alt_m or use return_mode = 'planned'")
+    last = max(hp_vertex) if hp_vertex else len(track) - 1
+    paths = []
+    for t, (e, n) in zip(tracks_for(track, formation), np.asarray(spots, dtype=float)):
+        end = t[last]
+        if not segment_is_clear(world, end, (e, n, end[2])):
+            return False, (f"RTL not used: the straight line home of {formation.name(len(paths))} is blocked; "
+                           "flying the planned return instead"), []
+        pts = np.vstack([[e, n, 0.0], [e, n, t[0, 2]], t[:last + 1], [e, n, end[2]], [e, n, 0.0]])
+        keep = np.r_[True, np.any(np.abs(np.diff(pts, axis=0)) > 1e-9, axis=1)]
+        paths.append(pts[keep])
+    return True, "RTL after the last HP: every straight line home is clear at the UAV's own level", paths
 
 
 def _flights(site, cfg, formation, track, accept):

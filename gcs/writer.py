@@ -16,12 +16,14 @@ import numpy as np
 import shapely
 
 from . import __version__
+from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
 from .output import atomic_directory
 from .radio import a2a_range_m
 
 MANIFEST_FORMAT = "gcs-plan/1"
+RTL = mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
 
 
 def _r(x: float, nd: int = 3) -> float:
@@ -69,7 +71,10 @@ def manifest(plan) -> dict:
                   "separation_m": _r(plan.separation_m) if np.isfinite(plan.separation_m) else None},
         "mission": {"template": plan.template.name, "autopilot": plan.autopilot,
                     "cruise_speed_m_s": plan.template.cruise_speed_m_s, "dwell_s": plan.template.dwell_s,
-                    "max_items": plan.template.max_items(plan.autopilot)},
+                    "max_items": plan.template.max_items(plan.autopilot),
+                    "endurance_s": plan.template.endurance_s, "reserve_fraction": plan.template.reserve_fraction,
+                    "return": "rtl" if plan.missions[0].items[-1].command == RTL else "planned",
+                    "return_note": plan.return_note},
         "radio": dataclasses.asdict(cfg.radio),
         "seed": cfg.seed,
         "uavs": uavs,

@@ -27,10 +27,13 @@ def _nav(frame: LocalFrame, command: int, e: float, n: float, alt_m: float, *par
 
 
 def build_mission(frame: LocalFrame, spot_m, track_m: np.ndarray, hp_vertices, template: MissionTemplate,
-                  autopilot: str, *, uav: str = "uav") -> Mission:
+                  autopilot: str, *, uav: str = "uav", rtl: bool = False) -> Mission:
     """Items of one UAV: ``spot_m`` (east, north) launch spot, ``track_m`` (T, 3) its cruise track.
 
     ``hp_vertices`` are the indices in ``track_m`` of the HPs (loiter there).
+    With ``rtl`` the mission ends with ``NAV_RETURN_TO_LAUNCH`` right after the
+    last HP (the caller has checked that the straight line home is clear);
+    otherwise it flies the planned return and lands with ``NAV_LAND``.
     Raises SafetyError when the mission exceeds the autopilot's item limit.
     """
     e0, n0 = (float(v) for v in spot_m)
@@ -44,13 +47,18 @@ def build_mission(frame: LocalFrame, spot_m, track_m: np.ndarray, hp_vertices, t
                           template.acceptance_radius_m))
     items.append(MissionItem.cmd(mavlink2.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE[template.speed_type],
                                  template.cruise_speed_m_s, -1.0, 0.0))
-    for v, (e, n, u) in enumerate(track):
+    last = max(hp) if (rtl and hp) else len(track) - 1
+    for v, (e, n, u) in enumerate(track[:last + 1]):
         if v in hp:
             items.append(_nav(frame, mavlink2.MAV_CMD_NAV_LOITER_TIME, e, n, u, template.dwell_s))
         else:
             items.append(_nav(frame, mavlink2.MAV_CMD_NAV_WAYPOINT, e, n, u, 0.0, template.acceptance_radius_m))
-    items.append(_nav(frame, mavlink2.MAV_CMD_NAV_WAYPOINT, e0, n0, cruise_out, 0.0, template.acceptance_radius_m))
-    items.append(_nav(frame, mavlink2.MAV_CMD_NAV_LAND, e0, n0, 0.0))
+    if rtl:
+        items.append(MissionItem.cmd(mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH))
+    else:
+        items.append(_nav(frame, mavlink2.MAV_CMD_NAV_WAYPOINT, e0, n0, cruise_out, 0.0,
+                          template.acceptance_radius_m))
+        items.append(_nav(frame, mavlink2.MAV_CMD_NAV_LAND, e0, n0, 0.0))
     lon, lat = frame.to_geodetic(e0, n0)
     mission = Mission.assemble(items, autopilot=autopilot, home=Home.from_deg(float(lat), float(lon), 0.0),
                                cruise_speed_m_s=template.cruise_speed_m_s)

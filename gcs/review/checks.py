@@ -271,8 +271,15 @@ def check_items(d: PlanData) -> CheckResult:
 
 
 def default_endurance_s(d: PlanData) -> tuple[float | None, str]:
-    """Usable endurance (s) of the manifest's mission template, and where it came from."""
-    name = str(d.manifest["mission"].get("template", ""))
+    """Usable endurance (s) the manifest records (else its mission template's), and where it came from."""
+    mission = d.manifest["mission"]
+    name = str(mission.get("template", ""))
+    if "endurance_s" in mission and mission["endurance_s"] is None:
+        return None, f"template {name!r} sets no endurance_s"
+    if isinstance(mission.get("endurance_s"), (int, float)):
+        reserve = float(mission.get("reserve_fraction") or 0.0)
+        return (float(mission["endurance_s"]) * (1.0 - reserve),
+                f"manifest: template {name} {mission['endurance_s']:g} s less {100 * reserve:g} % reserve")
     try:
         t = load_template(name)
     except ConfigError as exc:
@@ -304,17 +311,23 @@ def check_endurance(d: PlanData, endurance_s: float | None) -> tuple[CheckResult
 
 
 def check_way_home(d: PlanData) -> CheckResult:
-    """Each mission ends with NAV_LAND at its launch spot, reached by a planned return leg; no RTL."""
+    """Each mission ends with NAV_LAND at its launch spot after a planned return leg, or with RTL
+    (a straight line home at the UAV's level, whose clearance the obstacle and no-fly checks sample)."""
     bad, landed = [], 0
     for u in d.uavs:
         items = u.mission.flight_items
-        if not items or items[-1].command not in LAND_COMMANDS:
+        rtl = bool(items) and items[-1].command == C.MAV_CMD_NAV_RETURN_TO_LAUNCH
+        if not items or (items[-1].command not in LAND_COMMANDS and not rtl):
             last = command_name(items[-1].command) if items else "nothing"
-            bad.append(f"{u.name} ends with {last}, not NAV_LAND")
+            bad.append(f"{u.name} ends with {last}, not NAV_LAND or RETURN_TO_LAUNCH")
             continue
         mine = []
-        if any(it.command == C.MAV_CMD_NAV_RETURN_TO_LAUNCH for it in items):
-            mine.append(f"{u.name} uses RETURN_TO_LAUNCH (a straight line home, not the planned path)")
+        if any(it.command == C.MAV_CMD_NAV_RETURN_TO_LAUNCH for it in items[:-1]):
+            mine.append(f"{u.name} has a RETURN_TO_LAUNCH before its end")
+        if rtl:
+            landed += not mine
+            bad += mine
+            continue
         end = u.nav_m[-1]
         off = float(np.hypot(*(end[:2] - u.launch_m)))
         if off > 1.0:
@@ -331,7 +344,7 @@ def check_way_home(d: PlanData) -> CheckResult:
     legs = d.manifest.get("route", {}).get("legs")
     if isinstance(legs, list) and legs and isinstance(legs[-1], dict) and legs[-1].get("to") != 0:
         bad.append("the route's last leg does not return home (manifest route.legs)")
-    fig = f"{landed}/{len(d.uavs)} land at their launch spot after the planned return"
+    fig = f"{landed}/{len(d.uavs)} land at their launch spot (planned return or clear RTL)"
     return CheckResult("way_home", not bad, fig, "; ".join(bad[:5]))
 
 

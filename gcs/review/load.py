@@ -78,12 +78,13 @@ class UavFlight:
         n = len(self.nav_cmd)
         cmds = np.array(self.nav_cmd, dtype=int)
         tk = np.flatnonzero(np.isin(cmds, list(TAKEOFF_COMMANDS)))
-        ld = np.flatnonzero(np.isin(cmds, list(LAND_COMMANDS)))
+        ends = LAND_COMMANDS | {C.MAV_CMD_NAV_RETURN_TO_LAUNCH}     # RTL lands at the launch spot too
+        ld = np.flatnonzero(np.isin(cmds, list(ends)))
         lo = int(tk[0]) + 1 if tk.size else 0
         hi = int(ld[-1]) if ld.size else n
         m = np.zeros(n, dtype=bool)
         m[lo:hi] = True
-        return m & ~np.isin(cmds, list(TAKEOFF_COMMANDS | LAND_COMMANDS))
+        return m & ~np.isin(cmds, list(TAKEOFF_COMMANDS | ends))
 
     @property
     def loiter_mask(self) -> np.ndarray:
