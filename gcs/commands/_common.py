@@ -18,11 +18,17 @@ PLAN_FLAGS: tuple[tuple[str, str | None, str, type, str], ...] = (
     ("--clearance", "grid", "clearance_m", float, "distance kept from obstacles, metres (default 10)"),
     ("--radius", "radio", "radius_m", float, "swarm coverage radius r_s in metres (default: from the link model)"),
     ("--threshold", "deploy", "threshold", float, "required coverage rate Υ_Th, 0-1 (default 0.9)"),
-    ("--hps", "deploy", "hps", int, "use exactly N hovering points (default: the fewest reaching Υ_Th)"),
+    ("--hps", "deploy", "hps", int, "use N hovering points (kmeans: N clusters; greedy/exact: at most N, an HP "
+                                    "adding no GU is not flown; default: the fewest reaching Υ_Th)"),
     ("--max-hps", "deploy", "max_hps", int, "largest number of HPs tried (default 20)"),
-    ("--hp-method", "deploy", "method", str, "HP selection: kmeans (the paper's), greedy, exact"),
+    ("--hp-method", "deploy", "method", str, "HP selection: exact (default, fewest HPs), greedy, or kmeans "
+                                             "(the paper's Algorithm 1)"),
     ("--users", "deploy", "users", int, "generate N GUs (seeded Poisson point process) when the site has none"),
 )
+
+
+_METAVARS = {"seed": "S", "threshold": "F", "hps": "N", "max_hps": "N", "users": "N", "tails": "K",
+             "episodes": "E"}
 
 
 def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
@@ -30,7 +36,7 @@ def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
     p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (flags override it)")
     for flag, _section, key, kind, text in flags:
         p.add_argument(flag, dest=f"cfg_{key}", type=kind, default=None, help=text,
-                       metavar=key.split("_")[-1].upper() if kind is not str else "NAME")
+                       metavar=_METAVARS.get(key, key.split("_")[-1].upper() if kind is not str else "NAME"))
     p.add_argument("--home", metavar="LAT,LON", type=parse_latlon, default=None,
                    help="home (launch) point when the site has no 'home' feature")
 
