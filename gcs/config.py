@@ -186,7 +186,7 @@ class LinkConfig:
     heartbeat_timeout_s: float = _spec(5.0, lo=0.01, hi=600.0, doc="wait this long for a vehicle's HEARTBEAT (s)")
     boot_wait_s: float = _spec(60.0, lo=0.0, hi=3600.0, doc="wait this long for a booting vehicle's STANDBY (s)")
     timeout_s: float = _spec(1.5, lo=0.001, hi=60.0, doc="longest wait for an answer before resending (s)")
-    min_timeout_s: float = _spec(0.05, lo=0.001, hi=60.0, doc="shortest resend wait, on a fast link (s)")
+    min_timeout_s: float = _spec(0.02, lo=0.001, hi=60.0, doc="shortest resend wait, on a fast link (s)")
     max_retries: int = _spec(20, lo=0, hi=10000, doc="resends without progress before a transfer fails")
     final_ack_retries: int = _spec(3, lo=0, hi=1000, doc="resends of the last item while awaiting the final ACK")
     confirm_by_download: bool = _spec(True, doc="no final MISSION_ACK: read the mission back to confirm it")

@@ -1,0 +1,140 @@
+"""Shared by ``gcs upload`` / ``download`` / ``fly``: link flags, the plan's UAVs, sysid → link, progress lines."""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..config import LinkConfig, load_config
+from ..errors import LinkError, MissionFormatError
+from ..link import Link, connect, discover, load_key
+from ..mission.items import Mission
+from ..mission.waypoints import read_waypoints
+
+
+def add_link_flags(p, *, many: bool = True) -> None:
+    """--connect (repeatable), --map SYSID=URL, --signing-key FILE, --config, --quiet."""
+    p.add_argument("--connect", metavar="URL", action="append", default=[],
+                   help="tcp:HOST:PORT, udpin:HOST:PORT, udpout:HOST:PORT or /dev/ttyUSB0:57600"
+                        + (" (repeat for several links)" if many else ""))
+    if many:
+        p.add_argument("--map", metavar="SYSID=URL", action="append", default=[],
+                       help="talk to SYSID on URL (instead of finding it by its HEARTBEAT)")
+    p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key, 64 hex characters "
+                                                         "(default: $GCS_SIGNING_KEY; none: unsigned)")
+    p.add_argument("--config", metavar="FILE.toml", help="TOML configuration; its [link] section applies")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+
+def link_config(args) -> LinkConfig:
+    return load_config(getattr(args, "config", None)).link
+
+
+@dataclass(frozen=True)
+class PlannedUav:
+    """One UAV of a plan directory: its sysid, role and mission (read from its .waypoints file)."""
+
+    sysid: int
+    role: str
+    file: Path
+    mission: Mission
+
+
+def read_plan_uavs(directory: str | Path) -> tuple[str, list[PlannedUav]]:
+    """(autopilot, UAVs) of a ``gcs plan`` output directory (manifest.json + uav<sysid>.waypoints)."""
+    d = Path(directory)
+    try:
+        m = json.loads((d / "manifest.json").read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MissionFormatError(f"{d}: no manifest.json — give a directory written by `gcs plan --out DIR`") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MissionFormatError(f"{d}/manifest.json cannot be read: {exc}") from None
+    autopilot = str(m.get("mission", {}).get("autopilot", "ardupilot"))
+    uavs = []
+    for u in m.get("uavs", []):
+        try:
+            sysid, file, role = int(u["sysid"]), str(u["file"]), str(u.get("role", "tail"))
+        except (KeyError, TypeError, ValueError):
+            raise MissionFormatError(f"{d}/manifest.json: uav entry {u!r} needs 'sysid' and 'file'") from None
+        if Path(file).name != file:
+            raise MissionFormatError(f"{d}/manifest.json: uav {sysid} file {file!r} must be a file of the directory")
+        uavs.append(PlannedUav(sysid, role, d / file, read_waypoints(d / file, autopilot=autopilot)))
+    if not uavs:
+        raise MissionFormatError(f"{d}/manifest.json lists no UAVs")
+    return autopilot, uavs
+
+
+def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link], list[Link]]:
+    """Connect every --connect / --map URL and find each wanted sysid (→ its link); LinkError if one is missing."""
+    key = load_key(args.signing_key)
+    mapped: dict[int, str] = {}
+    for text in getattr(args, "map", []):
+        try:
+            s, url = text.split("=", 1)
+            mapped[int(s)] = url
+        except ValueError:
+            raise MissionFormatError(f"--map {text!r}: expected SYSID=URL, e.g. 3=tcp:127.0.0.1:5780") from None
+    urls = list(dict.fromkeys(list(args.connect) + list(mapped.values())))
+    if not urls:
+        raise LinkError("no link given: add --connect URL (e.g. --connect tcp:127.0.0.1:5760)")
+    links: dict[str, Link] = {}
+    try:
+        for url in urls:
+            links[url] = connect(url, signing_key=key, config=cfg)
+        end = time.monotonic() + cfg.heartbeat_timeout_s
+        found: dict[int, Link] = {s: links[u] for s, u in mapped.items()}
+        while time.monotonic() < end and not all(s in found for s in wanted):
+            for lk in links.values():
+                for s in discover(lk, 0.05):
+                    found.setdefault(s, lk)
+        missing = [s for s in wanted if s not in found]
+        if missing:
+            lk = next(iter(links.values()))
+            raise LinkError("; ".join(lk.no_answer(s, f"no HEARTBEAT within {cfg.heartbeat_timeout_s:g} s")
+                                      .replace(f" on {lk.url}", f" on {', '.join(urls)}") for s in missing))
+    except BaseException:
+        for lk in links.values():
+            lk.close()
+        raise
+    return {s: found[s] for s in wanted}, list(links.values())
+
+
+class ProgressBars:
+    """One progress line per vehicle, redrawn in place on a terminal (nothing when quiet or not a TTY)."""
+
+    def __init__(self, sysids: list[int], quiet: bool, stream=None) -> None:
+        self.stream = stream or sys.stderr
+        self.on = not quiet and self.stream.isatty()
+        self.state = {s: (0, 0, "waiting") for s in sysids}
+        self.lock = threading.Lock()
+        self._drawn = False
+        self._t = 0.0
+
+    def update(self, sysid: int, done: int, total: int, note: str = "", force: bool = False) -> None:
+        with self.lock:
+            self.state[sysid] = (done, total, note)
+            now = time.monotonic()
+            if self.on and (force or now - self._t > 0.1):
+                self._t = now
+                self._draw()
+
+    def _draw(self) -> None:
+        out = []
+        if self._drawn:
+            out.append(f"\x1b[{len(self.state)}F")
+        for s, (done, total, note) in self.state.items():
+            frac = done / total if total else 0.0
+            bar = "#" * int(frac * 30)
+            out.append(f"\x1b[2K sysid {s:3d} [{bar:<30}] {done:4d}/{total:<4d} {note}\n")
+        self.stream.write("".join(out))
+        self.stream.flush()
+        self._drawn = True
+
+    def close(self) -> None:
+        with self.lock:
+            if self.on:
+                self._draw()

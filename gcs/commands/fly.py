@@ -1,0 +1,59 @@
+"""``gcs fly DIR --connect URL …``: check each vehicle holds its mission, start them all, follow to landing."""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+from ..errors import GcsError, VerifyError
+from ..link import download_mission, fly_swarm, verify_mission
+from ..link.connection import m
+from ._vehicles import add_link_flags, link_config, open_links, read_plan_uavs
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("fly", help="fly an uploaded plan: verify, arm, start, follow until landed",
+                       description="Read back and verify every vehicle's mission, then switch each to AUTO, arm it, "
+                                   "start its mission and follow the swarm until every vehicle has landed, "
+                                   "reporting each hovering point (HP) reached.")
+    p.add_argument("dir", metavar="DIR", help="the plan directory that was uploaded")
+    add_link_flags(p)
+    p.add_argument("--timeout-s", type=float, default=3600.0, help="give up following after this (default 3600)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    _autopilot, uavs = read_plan_uavs(args.dir)
+    cfg = link_config(args)
+    by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
+    hp_of: dict[int, dict[int, int]] = {}      # sysid -> seq of a NAV_LOITER_TIME -> HP number (1-based)
+    for u in uavs:
+        loiters = [it.seq for it in u.mission.items if it.command == m.MAV_CMD_NAV_LOITER_TIME]
+        hp_of[u.sysid] = {seq: k + 1 for k, seq in enumerate(loiters)}
+    lock = threading.Lock()
+
+    def on_event(sysid: int, kind: str, value: int) -> None:
+        with lock:
+            if kind == "reached" and value in hp_of[sysid]:
+                print(f"sysid {sysid}: HP {hp_of[sysid][value]} reached (item {value})", flush=True)
+            elif kind == "reached" and not args.quiet:
+                print(f"sysid {sysid}: item {value} reached", flush=True)
+            elif kind == "landed":
+                print(f"sysid {sysid}: landed", flush=True)
+    try:
+        for u in uavs:
+            back = download_mission(by_sysid[u.sysid], u.sysid)
+            report = verify_mission(u.mission.items, back, by_sysid[u.sysid].vehicles[u.sysid].autopilot_name,
+                                    alt_tolerance_m=cfg.alt_tolerance_m)
+            if not report.ok:
+                raise VerifyError(f"sysid {u.sysid}: {report.summary()} — not flying; run `gcs upload` first")
+        logs = fly_swarm(by_sysid, args.timeout_s, on_event)
+    except GcsError:
+        raise
+    finally:
+        for lk in links:
+            lk.close()
+    failed = [log.error for log in logs.values() if not log.landed]
+    for text in failed:
+        print(f"gcs: error: {text}", file=sys.stderr)
+    return 1 if failed else 0

@@ -1,0 +1,107 @@
+"""``gcs upload DIR --connect URL …``: upload each UAV's mission, read it back, verify it, print a table."""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+from ..errors import GcsError, UploadError
+from ..link import download_mission, upload_mission, verify_mission
+from ._vehicles import ProgressBars, add_link_flags, link_config, open_links, read_plan_uavs
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("upload", help="upload a plan to its vehicles, read it back and verify it",
+                       description="Upload uav<sysid>.waypoints of a plan directory to the vehicle with that "
+                                   "sysid (all at once), read every mission back and compare every field. Exit 0 "
+                                   "only if every vehicle holds exactly its mission (fields the autopilot is "
+                                   "known to rewrite are accepted and listed).")
+    p.add_argument("dir", metavar="DIR", help="a directory written by `gcs plan --out DIR`")
+    add_link_flags(p)
+    p.set_defaults(func=run)
+
+
+def rewrite_summary(rewrites) -> str:
+    """'home (item 0); NAV_WAYPOINT param2 ×8 (ArduPilot: not stored); …' — the rewrites grouped."""
+    groups: dict[tuple[str, str], list] = {}
+    for d in rewrites:
+        groups.setdefault(("home", "") if d.field == "home" else (f"{d.command} {d.field}", d.why), []).append(d)
+    parts = []
+    for (what, why), ds in groups.items():
+        if what == "home":
+            parts.append("item 0 is its home")
+            continue
+        parts.append(f"{what}{f' ×{len(ds)}' if len(ds) > 1 else ''}{f' ({why})' if why else ''}")
+    return "; ".join(parts)
+
+
+def upload_one(link, uav, bars: ProgressBars) -> dict:
+    """Upload, read back and verify one UAV; a row of the table (never raises a GcsError)."""
+    row = {"sysid": uav.sysid, "role": uav.role, "url": link.url, "items": len(uav.mission.items),
+           "upload_s": None, "status": "", "ok": False, "notes": ""}
+    items = uav.mission.items
+    t0 = time.monotonic()
+    try:
+        res = upload_mission(link, uav.sysid, items,
+                             progress=lambda done, total: bars.update(uav.sysid, done, total, "uploading"))
+        row["upload_s"] = time.monotonic() - t0
+        row["notes"] = "; ".join(res.warnings)
+        upload_error = None
+    except UploadError as exc:
+        upload_error = str(exc)
+    except GcsError as exc:
+        row["status"] = str(exc)
+        bars.update(uav.sysid, 0, len(items), "failed", force=True)
+        return row
+    bars.update(uav.sysid, len(items), len(items), "reading back", force=True)
+    try:
+        back = download_mission(link, uav.sysid)
+    except GcsError as exc:
+        row["status"] = upload_error or f"sysid {uav.sysid}: read-back failed: {exc}"
+        bars.update(uav.sysid, 0, len(items), "failed", force=True)
+        return row
+    report = verify_mission(items, back, link.vehicles[uav.sysid].autopilot_name,
+                            alt_tolerance_m=link.config.alt_tolerance_m)
+    row["ok"] = report.ok
+    row["status"] = f"sysid {uav.sysid}: {report.summary()}"
+    if upload_error and not report.ok:
+        row["status"] = f"{row['status']} ({upload_error.removeprefix(f'sysid {uav.sysid}: ')})"
+    if report.rewrites:
+        row["rewrites"] = rewrite_summary(report.rewrites)
+    bars.update(uav.sysid, len(back), len(items), "verified" if report.ok else "FAILED", force=True)
+    return row
+
+
+def run(args) -> int:
+    autopilot, uavs = read_plan_uavs(args.dir)
+    cfg = link_config(args)
+    by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
+    bars = ProgressBars([u.sysid for u in uavs], args.quiet)
+    rows: dict[int, dict] = {}
+    try:
+        def work(u):
+            rows[u.sysid] = upload_one(by_sysid[u.sysid], u, bars)
+        threads = [threading.Thread(target=work, args=(u,), name=f"upload {u.sysid}") for u in uavs]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        bars.close()
+        for lk in links:
+            lk.close()
+    print(f"{'sysid':>5}  {'role':<4}  {'items':>5}  {'upload':>7}  {'link':<24}  result")
+    for u in uavs:
+        r = rows[u.sysid]
+        up = f"{r['upload_s']:.2f} s" if r["upload_s"] is not None else "-"
+        print(f"{u.sysid:>5}  {u.role:<4}  {r['items']:>5}  {up:>7}  {r['url']:<24}  "
+              f"{'ok' if r['ok'] else 'FAILED'}: {r['status'].removeprefix(f'sysid {u.sysid}: ')}")
+        if r["notes"]:
+            print(f"{'':>7}note: {r['notes']}")
+        if r["ok"] and r.get("rewrites") and not args.quiet:
+            print(f"{'':>7}kept as {autopilot} stores them: {r['rewrites']}")
+    failed = [rows[u.sysid]["status"] for u in uavs if not rows[u.sysid]["ok"]]
+    for text in failed:
+        print(f"gcs: error: {text}", file=sys.stderr, flush=True)
+    return 1 if failed else 0

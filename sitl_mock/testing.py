@@ -1,0 +1,52 @@
+"""Helpers for tests and benchmarks: a fleet on free ports with fast timers, and sample missions."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+from .fleet import Fleet, FleetConfig
+from .vehicle import Timing, VehicleConfig
+
+#: vehicle timers scaled down for tests (ArduPilot's are 1 s / 8 s)
+FAST_TIMING = Timing(rerequest_s=0.3, upload_timeout_s=2.0, heartbeat_s=0.5, position_s=0.1)
+
+
+@contextlib.contextmanager
+def fleet(vehicles: int = 1, *, udp: bool = False, sysid_base: int = 1, **vehicle_kw):
+    """A started :class:`Fleet` on free ports (vehicle options as keywords), stopped on exit."""
+    vehicle_kw.setdefault("timing", FAST_TIMING)
+    cfg = FleetConfig(vehicles=vehicles, base_port=0, sysid_base=sysid_base, udp=udp,
+                      vehicle=VehicleConfig(**vehicle_kw))
+    f = Fleet(cfg).start()
+    try:
+        yield f
+    finally:
+        f.stop()
+
+
+def sample_mission(n_waypoints: int, home=(-35.363261, 149.165230, 584.0), autopilot: str = "ardupilot",
+                   *, spacing_deg: float = 2e-5, alt_m: float = 50.0, loiter_s: float = 5.0):
+    """A Mission: takeoff, ``n_waypoints`` waypoints in a line north, a loiter, land (gcs.mission.items)."""
+    from gcs.mission.items import Home, Mission, MissionItem
+    from .dialect import mavlink2 as m
+    lat, lon, _ = home
+    body = [MissionItem.nav(m.MAV_CMD_NAV_TAKEOFF, lat, lon, alt_m)]
+    for i in range(n_waypoints):
+        body.append(MissionItem.nav(m.MAV_CMD_NAV_WAYPOINT, lat + (i + 1) * spacing_deg, lon, alt_m + 0.25 * (i % 8)))
+    body.append(MissionItem.nav(m.MAV_CMD_NAV_LOITER_TIME, lat + n_waypoints * spacing_deg, lon, alt_m, loiter_s))
+    body.append(MissionItem.nav(m.MAV_CMD_NAV_LAND, lat, lon, 0.0))
+    return Mission.assemble(body, autopilot=autopilot, home=Home.from_deg(*home))
+
+
+def replace_vehicle(f: Fleet, sysid: int, **changes) -> None:
+    """Change a running vehicle's configuration (e.g. its fail mode), on the fleet's loop."""
+    v = f.vehicle(sysid)
+
+    def apply():
+        v.cfg = dataclasses.replace(v.cfg, **changes)
+        if "fail" in changes:
+            v.fail.mode = changes["fail"]
+        if "fail_ack" in changes:
+            v.fail.ack_result = changes["fail_ack"]
+    f.call(apply)
