@@ -5,8 +5,9 @@ from __future__ import annotations
 import sys
 import threading
 
-from ..errors import GcsError, VerifyError
+from ..errors import GcsError, SafetyError, VerifyError
 from ..link import download_mission, fly_swarm, verify_mission
+from ..link.flight import position
 from ..link.connection import m
 from ._vehicles import add_link_flags, link_config, open_links, read_plan_uavs
 
@@ -19,7 +20,32 @@ def add_parser(sub) -> None:
     p.add_argument("dir", metavar="DIR", help="the plan directory that was uploaded")
     add_link_flags(p)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="give up following after this (default 3600)")
+    p.add_argument("--spot-tolerance-m", type=float, default=5.0,
+                   help="each vehicle must stand this close to its planned launch spot (default 5 m)")
     p.set_defaults(func=run)
+
+
+def check_on_spot(link, uav, tolerance_m: float) -> None:
+    """Refuse to fly a vehicle that does not stand at its launch spot (its mission's home item).
+
+    The missions climb vertically from their own spots, which keep the swarm's climb columns apart;
+    a vehicle armed elsewhere would fly its first leg from the wrong place.
+    """
+    home = uav.mission.home
+    if home is None:
+        return
+    lat, lon, alt = position(link, uav.sysid)
+    d = geodesic_m(lat, lon, home.lat_deg, home.lon_deg)
+    if d > tolerance_m or alt > 2.0:
+        raise SafetyError(f"sysid {uav.sysid}: stands {d:.1f} m from its launch spot ({home.lat_deg:.7f}, "
+                          f"{home.lon_deg:.7f}) at {alt:.1f} m: place it there on the ground before flying "
+                          "(manifest.json uavs[].launch), or raise --spot-tolerance-m")
+
+
+def geodesic_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """WGS 84 geodesic distance in metres (pyproj)."""
+    from pyproj import Geod
+    return float(Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)[2])
 
 
 def run(args) -> int:
@@ -47,6 +73,7 @@ def run(args) -> int:
                                     alt_tolerance_m=cfg.alt_tolerance_m)
             if not report.ok:
                 raise VerifyError(f"sysid {u.sysid}: {report.summary()} — not flying; run `gcs upload` first")
+            check_on_spot(by_sysid[u.sysid], u, args.spot_tolerance_m)
         logs = fly_swarm(by_sysid, args.timeout_s, on_event)
     except GcsError:
         raise

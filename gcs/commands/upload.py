@@ -18,6 +18,8 @@ def add_parser(sub) -> None:
                                    "only if every vehicle holds exactly its mission (fields the autopilot is "
                                    "known to rewrite are accepted and listed).")
     p.add_argument("dir", metavar="DIR", help="a directory written by `gcs plan --out DIR`")
+    p.add_argument("--force", action="store_true",
+                   help="upload even if `gcs review DIR` fails (not recommended: fix the plan instead)")
     add_link_flags(p)
     p.set_defaults(func=run)
 
@@ -74,6 +76,12 @@ def upload_one(link, uav, bars: ProgressBars) -> dict:
 
 
 def run(args) -> int:
+    from ..review import refuse_if_failed
+
+    if args.force:
+        print("warning: --force: uploading without the review gate", file=sys.stderr)
+    else:
+        refuse_if_failed(args.dir)          # SafetyError naming the failed checks
     autopilot, uavs = read_plan_uavs(args.dir)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)

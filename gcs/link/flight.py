@@ -70,6 +70,16 @@ def start_mission(link: Link, sysid: int) -> None:
     command(link, sysid, m.MAV_CMD_MISSION_START, 0, 0, what="MISSION_START")
 
 
+def position(link: Link, sysid: int, timeout_s: float = 3.0) -> tuple[float, float, float]:
+    """The vehicle's (lat, lon, alt above home) from its next GLOBAL_POSITION_INT; LinkError if none comes."""
+    with link.subscribe(sysid, ("GLOBAL_POSITION_INT",)) as sub:
+        msg = sub.get(timeout_s)
+    if msg is None:
+        raise LinkError(f"sysid {sysid}: no GLOBAL_POSITION_INT within {timeout_s:g} s: is the vehicle's GPS "
+                        "ready and its position stream on?")
+    return msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0
+
+
 def follow(link: Link, sysid: int, timeout_s: float, on_event: FlightEvent | None = None, *,
            start: bool = False) -> FlightLog:
     """Follow a vehicle (``start``: start its mission first) until it has landed or ``timeout_s`` passed."""
