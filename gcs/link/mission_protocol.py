@@ -95,7 +95,12 @@ class _Upload:
         return range(self.cursor, hi + 1)
 
     # -------------------------------------------------------------- messages
-    def _texts(self) -> str:
+    def _texts(self, grace_s: float = 0.3) -> str:
+        """The vehicle's latest STATUSTEXT since the transfer began; an autopilot often sends its reason
+        just after the refusing MISSION_ACK, so wait up to ``grace_s`` for one."""
+        deadline = time.monotonic() + grace_s
+        while len(self.link.texts[self.sysid]) <= self.n_texts and time.monotonic() < deadline:
+            time.sleep(0.01)
         new = list(self.link.texts[self.sysid])[self.n_texts:]
         return f' (vehicle says: "{new[-1]}")' if new else ""
 
