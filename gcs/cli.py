@@ -19,20 +19,19 @@ from .errors import GcsError
 COMMANDS = ("site", "scenario", "plan", "experiment", "review", "upload", "download", "fly")
 
 
+def register(sub, package: str, names) -> None:
+    """Import ``package.<name>`` for each name and let it add its parser to ``sub``."""
+    for name in names:
+        importlib.import_module(f"{package}.{name}").add_parser(sub)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gcs", description="Mission generator for UAV swarms: site -> grid -> HPs -> route -> missions.")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"gcs.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"gcs.commands.{name}":
-                continue  # not built yet
-            raise
-        module.add_parser(sub)
+    register(sub, "gcs.commands", COMMANDS)
     return parser
 
 

@@ -3,13 +3,12 @@
 Each experiment is a module ``gcs/experiments/<name>.py`` exposing
 ``add_parser(subparsers)``, which registers ``<name>`` with
 ``set_defaults(func=run)``; listing its name in :data:`EXPERIMENTS` is all it
-takes to add one (a module not written yet is skipped).
+takes to add one.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 
 #: experiment modules under gcs.experiments, in the order ``--help`` lists them
 EXPERIMENTS = ("coverage", "convergence", "trajectory")
@@ -21,12 +20,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description="Reproduce the paper's figures; each writes CSV + PNG to --out DIR.")
     sub = p.add_subparsers(dest="experiment", metavar="EXPERIMENT")
     sub.required = True
-    for name in EXPERIMENTS:
-        try:
-            module = importlib.import_module(f"gcs.experiments.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"gcs.experiments.{name}":
-                continue  # not built yet
-            raise
-        module.add_parser(sub)
+    from ..cli import register
+    register(sub, "gcs.experiments", EXPERIMENTS)
     return p

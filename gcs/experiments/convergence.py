@@ -26,10 +26,11 @@ from typing import Callable
 import numpy as np
 
 from ..config import DeployConfig, GridConfig, TrajectoryConfig
-from ..errors import ConfigError, UnreachableError
+from ..errors import UnreachableError
 from ..grid import Grid
 from ..output import write_atomic
 from ..progress import ProgressBar
+from ._args import check_seeds, trajectory_config
 
 from ..trajectory.qlearning import METHODS, LegResult, train_leg
 
@@ -187,14 +188,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run the convergence experiment and write DIR/convergence.csv and DIR/convergence.png."""
-
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds {args.seeds}: give at least 1 seed")
-    cfg = TrajectoryConfig()
-    if args.episodes is not None:
-        if args.episodes < 1:
-            raise ConfigError(f"--episodes {args.episodes}: give at least 1 episode")
-        cfg = TrajectoryConfig(episodes=args.episodes)
+    check_seeds(args)
+    cfg = trajectory_config(args)
     total = args.seeds * len(METHODS) * (N_HPS + 1)
     bar = ProgressBar("convergence", total, "legs", quiet=getattr(args, "quiet", False))
 

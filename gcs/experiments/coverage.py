@@ -32,9 +32,9 @@ import numpy as np
 
 from ..output import write_atomic
 from ..progress import ProgressBar
+from ._args import check_seeds
 from ..config import DeployConfig
 from ..deploy import coverage_sweep, required_covered
-from ..errors import ConfigError
 
 CSV_COLUMNS = ("method", "users", "hps", "seed", "rate")
 SUMMARY_COLUMNS = ("method", "users", "runs", "rate_at_6", "hps_to_90", "unreached", "exact_hps_to_90")
@@ -171,8 +171,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run Fig. 3 and write DIR/coverage.csv, DIR/coverage.png and DIR/summary.csv."""
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds {args.seeds}: give at least 1 seed")
+    check_seeds(args)
     methods = list(dict.fromkeys(args.methods))
     quiet = getattr(args, "quiet", False)
     total = len(USERS) * args.seeds * len(methods)

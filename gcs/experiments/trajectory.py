@@ -42,6 +42,7 @@ from ..errors import ConfigError, InputError, UnreachableError
 from ..grid import Grid
 from ..output import write_atomic
 from ..progress import ProgressBar
+from ._args import check_seeds, trajectory_config
 from ..trajectory.qlearning import METHODS as LEARNT, train_leg
 
 CSV_COLUMNS = ("method", "hps", "seed", "steps", "length_m", "reached")
@@ -316,13 +317,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """Run the trajectory experiment and write DIR/trajectory.csv and DIR/trajectory.png."""
-    if args.seeds < 1:
-        raise ConfigError(f"--seeds {args.seeds}: give at least 1 seed")
-    cfg = TrajectoryConfig()
-    if args.episodes is not None:
-        if args.episodes < 1:
-            raise ConfigError(f"--episodes {args.episodes}: give at least 1 episode")
-        cfg = TrajectoryConfig(episodes=args.episodes)
+    check_seeds(args)
+    cfg = trajectory_config(args)
     quiet = getattr(args, "quiet", False)
     total = args.seeds * len(args.hps_sets) * len(METHODS)
     bar = ProgressBar("trajectory", total, "tours", quiet=quiet)
