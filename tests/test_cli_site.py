@@ -208,3 +208,13 @@ def test_generator_rebuilds_the_committed_file_byte_for_byte(tmp_path, capsys):
     assert "mended footprints [8, 638, 910]" in capsys.readouterr().out
     assert out.read_bytes() == KAWASAKI.read_bytes()
     assert [p.name for p in tmp_path.iterdir()] == ["k.geojson"]
+
+
+def test_hp_method_and_q_learning_method_flags_do_not_collide(tmp_path, capsys):
+    """--hp-method (deploy.method) and --method (trajectory.method) are separate settings."""
+    out = tmp_path / "plan"
+    assert main(["plan", "--quiet", "--area", "examples/paper_site.geojson", "--out", str(out),
+                 "--hp-method", "kmeans", "--method", "qlutp*"]) == 0
+    import json
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["coverage"]["method"] == "kmeans" and man["route"]["method"] == "qlutp*"

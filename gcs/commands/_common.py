@@ -34,8 +34,8 @@ _METAVARS = {"seed": "S", "threshold": "F", "hps": "N", "max_hps": "N", "users":
 def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
     """Add ``--config`` and the per-parameter flags to a subparser."""
     p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (flags override it)")
-    for flag, _section, key, kind, text in flags:
-        p.add_argument(flag, dest=f"cfg_{key}", type=kind, default=None, help=text,
+    for flag, section, key, kind, text in flags:
+        p.add_argument(flag, dest=f"cfg_{section or 'top'}_{key}", type=kind, default=None, help=text,
                        metavar=_METAVARS.get(key, key.split("_")[-1].upper() if kind is not str else "NAME"))
     p.add_argument("--home", metavar="LAT,LON", type=parse_latlon, default=None,
                    help="home (launch) point when the site has no 'home' feature")
@@ -57,7 +57,7 @@ def config_from_args(args: argparse.Namespace, flags=PLAN_FLAGS) -> PlanConfig:
     """Defaults < ``--config`` file < flags."""
     overrides: dict[str, Any] = {}
     for flag, section, key, _kind, _text in flags:
-        value = getattr(args, f"cfg_{key}", None)
+        value = getattr(args, f"cfg_{section or 'top'}_{key}", None)
         if value is None:
             continue
         if section is None:
