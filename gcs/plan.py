@@ -15,6 +15,7 @@ true obstacles and for pairwise separation; a plan that fails is refused.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -34,6 +35,7 @@ from .route import Route, plan_route
 from .site import Site
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, launch_spots, swarm_paths, tracks_for)
+from .trajectory.search import distances_from
 from .trajectory.smooth import segment_is_clear
 
 Progress = Callable[[str, int, int], None]
@@ -66,11 +68,17 @@ class SwarmPlan:
         return tuple(v - 1 for v in self.route.order[1:])
 
 
-def planning_site(site: Site, formation: Formation) -> Site:
-    """The site as the head must see it: footprints grown by the formation radius, heights by the stack depth."""
+def planning_site(site: Site, formation: Formation, cell_m: float) -> Site:
+    """The site as the head must see it (module docstring): footprints grown by the formation radius
+    plus half a cube diagonal, heights raised by the stack depth.
+
+    The half diagonal covers the grid's quantisation: a tail's point lies in a different cube from
+    the head's, and any point of the tail's cube is within Δl·√2/2 of the tail's point.
+    """
     r = formation_radius_m(formation)
+    grow_m = r + (cell_m * math.sqrt(2.0) / 2.0 if r > 0 else 0.0)
     depth = -float(formation.offsets_m[:, 2].min())
-    grow = (lambda g: g) if r <= 0 else (lambda g: shapely.buffer(g, r, quad_segs=16))
+    grow = (lambda g: g) if grow_m <= 0 else (lambda g: shapely.buffer(g, grow_m, quad_segs=16))
     obstacles = tuple(dataclasses.replace(o, footprint=grow(o.footprint), height_m=o.height_m + depth)
                       for o in site.obstacles)
     nofly = tuple(dataclasses.replace(z, footprint=grow(z.footprint)) for z in site.nofly)
@@ -82,7 +90,17 @@ def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, single_alt
     if single_alt_m is not None:
         lo = hi = single_alt_m
     gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
-    return build_grid(planning_site(site, formation), gcfg, extra_margin_m=formation_radius_m(formation))
+    return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg,
+                      extra_margin_m=formation_radius_m(formation))
+
+
+def _reachable(grid: Grid, home: tuple[int, int, int]) -> Grid:
+    """``grid`` with every cube the head cannot reach from ``home`` marked blocked, so that no HP
+    is chosen in a pocket walled in by obstacles or no-fly zones."""
+    reach = np.isfinite(distances_from(grid, home))
+    blocked = grid.blocked | ~reach
+    blocked.setflags(write=False)
+    return dataclasses.replace(grid, blocked=blocked)
 
 
 def _home_cell(grid: Grid, k: int) -> tuple[int, int, int]:
@@ -152,14 +170,15 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
-    world = build_grid(site, cfg.grid, extra_margin_m=formation_radius_m(formation))
+    # the head may fly anywhere on its grid (bbox + R), a tail R farther out: the true grid spans both
+    world = build_grid(site, cfg.grid, extra_margin_m=2 * formation_radius_m(formation) + cfg.grid.cell_m)
     planning = _planning_grid(site, cfg, formation)
     k0 = planning.layer_of(cfg.radio.altitude_m)
     hover_alt = float(planning.z_m[k0])
     coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
     radius = swarm_radius_m(coverage_alt, cfg.radio)
-    dep = select_hps(site.users, planning, radius, hover_alt, cfg.deploy, cfg.seed)
     home = _home_cell(planning, k0)
+    dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
     tick = (lambda d, t: progress("route", d, t)) if progress else None
     route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
     track = route.polyline_m
@@ -171,8 +190,8 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
             raise
         # a head track that changes level can bring two stacked paths together: fly one level
         planning = _planning_grid(site, cfg, formation, single_alt_m=hover_alt)
-        dep = select_hps(site.users, planning, radius, hover_alt, cfg.deploy, cfg.seed)
         home = _home_cell(planning, 0)
+        dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
         route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
         track = route.polyline_m
         paths, spots, sep = _flights(site, cfg, formation, track,
