@@ -152,6 +152,27 @@ def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearan
                                   f"({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f}) m {_blocker(site, p, q, clearance_m)}")
 
 
+def flight_time_s(path: np.ndarray, template: MissionTemplate, n_hps: int) -> float:
+    """Flight time (s) of a whole path at the template's cruise speed plus its dwell at every HP."""
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    return length / template.cruise_speed_m_s + template.dwell_s * n_hps
+
+
+def check_endurance(formation: Formation, paths, template: MissionTemplate, n_hps: int) -> None:
+    """Refuse missions longer than the template's usable endurance (endurance less the reserve)."""
+    usable = template.usable_endurance_s
+    if usable is None:
+        return
+    times = [flight_time_s(p, template, n_hps) for p in paths]
+    u = int(np.argmax(times))
+    if times[u] > usable:
+        raise SafetyError(f"{formation.name(u)}: the flight takes {times[u] / 60:.1f} min, more than the usable "
+                          f"endurance {usable / 60:.1f} min (template {template.name}: {template.endurance_s:g} s "
+                          f"less {100 * template.reserve_fraction:g} % reserve): use fewer HPs (a larger --radius "
+                          "or a lower --threshold), a finer --cell, a shorter dwell, or a template with the "
+                          "airframe's real endurance")
+
+
 def _blocker(site: Site, p, q, clearance_m: float) -> str:
     """What a refused segment runs into: the nearest no-fly zone or obstacle standing high enough."""
     line = shapely.LineString([p[:2], q[:2]])
@@ -202,6 +223,7 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         if rtl:
             paths, sep = rtl_paths, check_separation(rtl_paths, formation)
     verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
+    check_endurance(formation, paths, template, dep.n_hps)
     missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
                                    uav=formation.name(u), rtl=rtl)
                      for u, t in enumerate(tracks_for(track, formation)))
