@@ -12,27 +12,12 @@ from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.errors import MissionFormatError
+from strategies import items
 from gcs.mission.items import (Home, Mission, MissionItem, command_id, command_name, deg_to_e7, f32, for_autopilot,
                                format_f32, frame_name, from_mavlink, round_half_away, to_mavlink, wire_diff,
                                wire_equal, xy_scale)
 
 M = mavlink2
-F32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
-GLOBAL_FRAMES = [M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT,
-                 M.MAV_FRAME_GLOBAL_TERRAIN_ALT]
-
-
-@st.composite
-def items(draw, seq=0):
-    frame = draw(st.sampled_from(GLOBAL_FRAMES + [M.MAV_FRAME_MISSION]))
-    if frame == M.MAV_FRAME_MISSION:
-        x, y = draw(st.integers(-2 ** 24, 2 ** 24)), draw(st.integers(-2 ** 24, 2 ** 24))
-    else:
-        x, y = draw(st.integers(-840_000_000, 840_000_000)), draw(st.integers(-1_800_000_000, 1_800_000_000))
-    cmd = draw(st.sampled_from([M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_NAV_TAKEOFF,
-                                M.MAV_CMD_NAV_LAND, M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_CONDITION_DELAY]))
-    return MissionItem(seq, frame, cmd, *(draw(F32) for _ in range(4)), x, y, draw(st.floats(0, 500, width=32)),
-                       draw(st.integers(0, 1)))
 
 
 def _mavlink():

@@ -15,28 +15,13 @@ from pymavlink import mavwp
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from gcs.errors import MissionFormatError
+from strategies import items
 from gcs.mission.items import Home, Mission, MissionItem, round_half_away, xy_scale
 from gcs.mission.waypoints import (HEADER, MissionFormatWarning, format_waypoints, parse_waypoints, read_waypoints,
                                    write_waypoints)
 
 FIXTURES = Path(__file__).parent / "fixtures" / "missions"
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "missions_waypoints"
-F32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
-FRAMES = [M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT,
-          M.MAV_FRAME_MISSION]
-
-
-@st.composite
-def items(draw):
-    frame = draw(st.sampled_from(FRAMES))
-    if frame == M.MAV_FRAME_MISSION:
-        x, y = draw(st.integers(-2 ** 24, 2 ** 24)), draw(st.integers(-2 ** 24, 2 ** 24))
-    else:
-        x, y = draw(st.integers(-840_000_000, 840_000_000)), draw(st.integers(-1_800_000_000, 1_800_000_000))
-    cmd = draw(st.sampled_from([M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME, M.MAV_CMD_NAV_TAKEOFF,
-                                M.MAV_CMD_NAV_LAND, M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_CONDITION_DELAY]))
-    return MissionItem(0, frame, cmd, *(draw(F32) for _ in range(4)), x, y, draw(st.floats(0, 500, width=32)),
-                       draw(st.integers(0, 1)))
 
 
 @st.composite
