@@ -468,34 +468,6 @@ def test_a_failed_plan_leaves_an_existing_output_directory_untouched(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plan"] and (out / "keep.txt").read_text() == "old plan"
 
 
-@pytest.fixture(scope="module")
-def mavsdk_importers():
-    """MAVSDK MissionRaw of two fake autopilots (ArduPilot, PX4), each fed one heartbeat over raw://."""
-    mavsdk = pytest.importorskip("mavsdk")
-    from mavsdk.plugins.mission_raw import MissionRaw
-
-    mavsdk.log_subscribe(lambda *args: True)
-    sdks, out = [], {}
-
-    class Sink:
-        def write(self, b):
-            pass
-
-    for name, autopilot in (("ardupilot", M.MAV_AUTOPILOT_ARDUPILOTMEGA), ("px4", M.MAV_AUTOPILOT_PX4)):
-        sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
-        sdks.append(sdk)
-        assert sdk.add_any_connection("raw://") == mavsdk.ConnectionResult.SUCCESS
-        mav = M.MAVLink(Sink(), srcSystem=1, srcComponent=1)
-        sdk.pass_received_raw_bytes(mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, autopilot, 0, 0, 0).pack(mav))
-        system = sdk.first_autopilot(5.0)
-        assert system is not None
-        out[name] = MissionRaw(system)
-    yield out
-    for sdk in sdks:
-        sdk.destroy()
-    mavsdk.log_unsubscribe()
-
-
 def _imported(importer, path: Path) -> list[tuple]:
     data = importer.import_qgroundcontrol_mission(str(path))
     return [(it.command, it.frame, it.x, it.y, round(it.z, 3)) for it in data.mission_items]

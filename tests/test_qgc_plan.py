@@ -137,33 +137,7 @@ def test_unknown_firmware_needs_an_explicit_autopilot():
     assert parse_plan(json.dumps(d), autopilot="ardupilot") == _plan()
 
 
-# --- MAVSDK 4.x (ctypes over libcmavsdk) mission_raw QGC importer ---------------------------------
-
-@pytest.fixture(scope="module")
-def mavsdk_importers():
-    """MissionRaw plugins of two fake autopilots (ArduPilot, PX4) fed one heartbeat over raw://."""
-    mavsdk = pytest.importorskip("mavsdk")
-    from mavsdk.plugins.mission_raw import MissionRaw
-
-    mavsdk.log_subscribe(lambda *args: True)                   # keep MAVSDK's console quiet
-    sdks, out = [], {}
-    for name, autopilot in (("ardupilot", M.MAV_AUTOPILOT_ARDUPILOTMEGA), ("px4", M.MAV_AUTOPILOT_PX4)):
-        sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
-        sdks.append(sdk)
-        assert sdk.add_any_connection("raw://") == mavsdk.ConnectionResult.SUCCESS
-
-        class Sink:
-            def write(self, b):
-                pass
-        mav = M.MAVLink(Sink(), srcSystem=1, srcComponent=1)
-        sdk.pass_received_raw_bytes(mav.heartbeat_encode(M.MAV_TYPE_QUADROTOR, autopilot, 0, 0, 0).pack(mav))
-        system = sdk.first_autopilot(5.0)
-        assert system is not None
-        out[name] = MissionRaw(system)
-    yield out
-    for sdk in sdks:
-        sdk.destroy()
-    mavsdk.log_unsubscribe()
+# --- MAVSDK 4.x mission_raw QGC importer (fixture mavsdk_importers in conftest.py) ---------------------
 
 
 def _from_mavsdk(it, home_frame_fix: bool) -> MissionItem:
