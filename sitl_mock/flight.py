@@ -1,8 +1,9 @@
 """Kinematic flight of a mission: takeoff, straight legs at the mission speed, loiter time, land.
 
-Speeds are ArduCopter's defaults (WPNAV_SPEED 10 m/s, WPNAV_SPEED_UP 2.5 m/s, WPNAV_SPEED_DN
-1.5 m/s, LAND_SPEED 0.5 m/s below 10 m) unless a DO_CHANGE_SPEED sets the horizontal speed;
-a waypoint counts as reached within WPNAV_RADIUS (2 m).  Positions are propagated on a local
+Speeds are the autopilot's defaults (:class:`Rates`): ArduCopter WPNAV_SPEED 10 m/s,
+WPNAV_SPEED_UP 2.5 m/s, WPNAV_SPEED_DN 1.5 m/s, LAND_SPEED 0.5 m/s below 10 m; PX4 MPC_XY_CRUISE
+5 m/s, MPC_Z_V_AUTO_UP 3 m/s, MPC_Z_V_AUTO_DN 1.5 m/s, MPC_LAND_SPEED 0.7 m/s; a DO_CHANGE_SPEED
+sets the horizontal speed; a waypoint counts as reached within 2 m (WPNAV_RADIUS / NAV_ACC_RAD).  Positions are propagated on a local
 flat-earth tangent (good to centimetres over a few kilometres), in simulated seconds
 (wall-clock × speedup).
 """
@@ -22,6 +23,21 @@ _NAV = (m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_SPLINE_WAYPOINT, m.MAV_CMD_NAV_LOI
         m.MAV_CMD_NAV_LOITER_UNLIM, m.MAV_CMD_NAV_LOITER_TURNS, m.MAV_CMD_NAV_TAKEOFF,
         m.MAV_CMD_NAV_LAND, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_NAV_LOITER_TO_ALT,
         m.MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT, m.MAV_CMD_NAV_VTOL_TAKEOFF, m.MAV_CMD_NAV_VTOL_LAND)
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Default speeds of one autopilot (m/s) and its waypoint radius (m)."""
+
+    speed_m_s: float
+    up_m_s: float
+    down_m_s: float
+    land_m_s: float
+    radius_m: float = RADIUS_M
+
+
+ARDUCOPTER = Rates(SPEED_M_S, UP_M_S, DOWN_M_S, LAND_M_S)
+PX4 = Rates(5.0, 3.0, 1.5, 0.7)
 
 
 @dataclass
@@ -45,7 +61,8 @@ class MissionFlight:
         self.home = home
         self.pose = pose
         self.seq = max(start_seq, 0 if px4 else 1)
-        self.speed_m_s = SPEED_M_S
+        self.rates = PX4 if px4 else ARDUCOPTER
+        self.speed_m_s = self.rates.speed_m_s
         self.hold_left_s: float | None = None
         self.reached: list[int] = []     # MISSION_ITEM_REACHED to report
         self.landed = False
@@ -96,14 +113,14 @@ class MissionFlight:
         du = alt - p.alt_m
         dist = math.hypot(dn, de)
         step_h = min(dist, self.speed_m_s * dt)
-        step_v = max(-DOWN_M_S * dt, min(UP_M_S * dt, du))
+        step_v = max(-self.rates.down_m_s * dt, min(self.rates.up_m_s * dt, du))
         if dist > 1e-9:
             p.lat += dn * step_h / dist / k
             p.lon += de * step_h / dist / (k * math.cos(math.radians(p.lat)))
         p.alt_m += step_v
         p.vn, p.ve = (dn / dist * step_h / dt, de / dist * step_h / dt) if dist > 1e-9 and dt > 0 else (0.0, 0.0)
         p.vd = -step_v / dt if dt > 0 else 0.0
-        return dist - step_h <= RADIUS_M and abs(du - step_v) <= 0.5
+        return dist - step_h <= self.rates.radius_m and abs(du - step_v) <= 0.5
 
     def _hold_s(self, it: Item) -> float:
         if it.command == m.MAV_CMD_NAV_LOITER_TIME:
@@ -154,11 +171,11 @@ class MissionFlight:
         lat, lon, alt = self._target(it)
         p = self.pose
         k = math.pi / 180.0 * EARTH_R_M
-        far = math.hypot((lat - p.lat) * k, (lon - p.lon) * k * math.cos(math.radians(p.lat))) > RADIUS_M
+        far = math.hypot((lat - p.lat) * k, (lon - p.lon) * k * math.cos(math.radians(p.lat))) > self.rates.radius_m
         if far:
             self._move_to(lat, lon, alt, h)
             return False
-        rate = LAND_M_S if p.alt_m <= 10.0 else DOWN_M_S
+        rate = self.rates.land_m_s if p.alt_m <= 10.0 else self.rates.down_m_s
         step = min(p.alt_m, rate * h)
         p.alt_m -= step
         p.vn = p.ve = 0.0

@@ -13,10 +13,12 @@ ArduPilot mission is home.  A :class:`~sitl_mock.faults.FailMode` bends any step
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 
 from .dialect import mavlink2 as m
 from .faults import FailMode as F
+from .px4 import Px4Download, download_frame
 from .storage import FENCE, MISSION, RALLY, Item, store_item
 
 
@@ -49,6 +51,7 @@ class MissionServer:
         self.v = vehicle
         self.type = mission_type
         self.rx: _Transfer | None = None
+        self.tx: Px4Download | None = None     # PX4: the download in progress (until ACKed or timed out)
 
     # ----------------------------------------------------------------- helpers
     @property
@@ -65,6 +68,14 @@ class MissionServer:
                          else (msg_or_dest.get_srcSystem(), msg_or_dest.get_srcComponent()))
         self.v.send(chan, m.MAVLink_mission_ack_message(sysid, compid, result, self.type))
 
+    @property
+    def _px4(self) -> bool:
+        return self.v.autopilot == "px4"
+
+    def busy(self, now: float) -> bool:
+        """PX4: a download not yet ACKed keeps the vehicle busy for ``Timing.busy_s`` after its last request."""
+        return self.tx is not None and now - self.tx.t_last < self.v.timing.busy_s
+
     def _end(self) -> None:
         self.rx = None
         self.v.mark_dirty()
@@ -76,6 +87,9 @@ class MissionServer:
         if self.v.booting(now):
             self._ack(chan, msg, m.MAV_MISSION_NO_SPACE)
             return
+        if self._px4 and self.busy(now):
+            return          # "WPM: IGN MISSION_COUNT: Busy": a download is still waiting for its ACK
+        self.tx = None
         if self.rx is not None and src != self.rx.dest:
             self._ack(chan, msg, m.MAV_MISSION_DENIED)
             return
@@ -176,6 +190,8 @@ class MissionServer:
 
     def tick(self, now: float) -> None:
         """Re-request the awaited item every ``rerequest_s``; cancel after ``upload_timeout_s``."""
+        if self.tx is not None and not self.busy(now):
+            self.tx = None          # PX4 gives up waiting for the download's ACK
         rx = self.rx
         if rx is None:
             return
@@ -188,11 +204,17 @@ class MissionServer:
             self._request(now)
 
     # ----------------------------------------------------------------- download
-    def handle_request_list(self, msg, chan) -> None:
-        """MISSION_REQUEST_LIST: answer MISSION_COUNT (DENIED during an upload)."""
+    def handle_request_list(self, msg, chan, now: float | None = None) -> None:
+        """MISSION_REQUEST_LIST: answer MISSION_COUNT (DENIED during an upload); PX4 (re)starts a download."""
         if self.rx is not None:
             self._ack(chan, msg, m.MAV_MISSION_DENIED)
             return
+        if self._px4:
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            now = time.monotonic() if now is None else now
+            if self.busy(now) and self.tx.dest != src:
+                return
+            self.tx = Px4Download(chan, src, len(self.v.items[self.type]), 0, now)
         fs = self.v.fail
         fs.first_request1 = True
         if self.fail == F.FailReadRequestListNoResponse:
@@ -210,6 +232,8 @@ class MissionServer:
             self._ack(chan, msg, m.MAV_MISSION_DENIED)
             return
         seq, fail, fs = msg.seq, self.fail, self.v.fail
+        if self._px4 and not self._px4_request_ok(msg, chan):
+            return
         if (fail == F.FailReadRequest0NoResponse and seq == 0) or (fail == F.FailReadRequest1NoResponse and seq == 1):
             return
         if fail == F.FailReadRequest1FirstResponse and seq == 1 and fs.first_request1:
@@ -236,6 +260,8 @@ class MissionServer:
         it = self.v.home_item() if (ardu_mission and src == 0) else items[src]
         cur = 1 if (self.type == MISSION and src == self.v.current_seq) else 0
         it = replace(it, seq=label, current=cur, mission_type=self.type)
+        if self._px4:
+            it = replace(it, frame=download_frame(it.frame, msg.get_type() == "MISSION_REQUEST_INT"))
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
         if msg.get_type() == "MISSION_REQUEST":
             out = m.MAVLink_mission_item_message(sysid, compid, it.seq, it.frame, it.command, it.current,
@@ -247,8 +273,28 @@ class MissionServer:
                                                      it.param4, it.x, it.y, it.z, it.mission_type)
         self.v.send(chan, out)
 
-    def handle_clear_all(self, msg, chan) -> bool:
-        """MISSION_CLEAR_ALL for this type; False (and no ACK) if it cannot be cleared now."""
+    def _px4_request_ok(self, msg, chan) -> bool:
+        """PX4's strict download: only the next seq or a repeat of the last; anything else aborts it."""
+        tx, now = self.tx, time.monotonic()
+        if tx is None or (msg.get_srcSystem(), msg.get_srcComponent()) != tx.dest:
+            return False            # no download in progress: PX4 ignores the request
+        if not (tx.accepts(msg.seq) and msg.seq < tx.count):
+            self.tx = None          # "WPM: REJ. CMD: Req. WP was unexpected"
+            self._ack(chan, msg, m.MAV_MISSION_ERROR)
+            return False
+        tx.next_seq, tx.t_last = max(tx.next_seq, msg.seq + 1), now
+        return True
+
+    def handle_ack(self, msg) -> None:
+        """MISSION_ACK from the ground station: it ends a PX4 download."""
+        if self.tx is not None and (msg.get_srcSystem(), msg.get_srcComponent()) == self.tx.dest:
+            self.tx = None
+
+    def handle_clear_all(self, msg, chan) -> bool | None:
+        """MISSION_CLEAR_ALL for this type; False (ACK an error) if it cannot be cleared now, None (PX4 busy:
+        ignored, "WPM: IGN CLEAR CMD: Busy")."""
+        if self._px4 and self.busy(time.monotonic()):
+            return None
         if self.rx is not None or not self.v.can_clear(self.type):
             return False
         self.v.items[self.type] = []

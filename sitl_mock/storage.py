@@ -6,7 +6,7 @@ and ``mission_cmd_to_mavlink_int`` unpacks it on read-back.  :func:`ardupilot_st
 same round trip (Copter build), so a download returns what a real ArduPilot returns: item 0 is
 home, LOITER_TIME's param3 comes back as ±1, LAND's param4 as ±1, params held in integer
 fields are truncated, frames become their non-INT form.  Rally and fence points follow
-``MissionItemProtocol_Rally`` / ``_Fence``.  PX4 keeps items as sent.
+``MissionItemProtocol_Rally`` / ``_Fence``.  PX4: :mod:`sitl_mock.px4`.
 """
 
 from __future__ import annotations
@@ -196,15 +196,10 @@ def ardupilot_store_fence(it: Item) -> tuple[int, Item | None]:
     return ACCEPTED, Item(it.seq, m.MAV_FRAME_GLOBAL, it.command, 0, 1, p1, 0.0, 0.0, 0.0, it.x, it.y, 0.0, FENCE)
 
 
-def px4_store(it: Item) -> tuple[int, Item | None]:
-    """PX4 keeps what it is sent (float32 params, int lat/lon, float32 altitude)."""
-    return ACCEPTED, replace(it, current=0, param1=f32(it.param1), param2=f32(it.param2),
-                             param3=f32(it.param3), param4=f32(it.param4), z=f32(it.z))
-
-
 def store_item(autopilot: str, it: Item) -> tuple[int, Item | None]:
-    """Dispatch on autopilot and mission type."""
+    """Dispatch on autopilot and mission type (PX4: :func:`sitl_mock.px4.px4_store`)."""
     if autopilot == "px4":
+        from .px4 import px4_store
         return px4_store(it)
     if it.mission_type == RALLY:
         return ardupilot_store_rally(it)

@@ -11,12 +11,13 @@ from .dialect import SignatureChecker, mavlink2 as m, signing_now
 from .faults import FaultConfig, FailMode
 from .flight import MissionFlight, Pose
 from .mission_server import FailState, MissionServer
+from . import px4
 from .storage import FENCE, MISSION, RALLY, Item, home_item, load_state, save_state
 
 #: ArduCopter flight modes (custom_mode) the mock knows
 COPTER_MODES = {name: getattr(m, f"COPTER_MODE_{name}") for name in ("STABILIZE", "AUTO", "GUIDED", "LOITER",
                                                                       "RTL", "LAND")}
-PX4_AUTO_MISSION = (4 << 16) | (4 << 24)   # main mode AUTO, sub mode MISSION
+PX4_AUTO_MISSION = px4.AUTO_MISSION   # main mode AUTO, sub mode MISSION
 _TYPES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 
 
@@ -28,6 +29,7 @@ class Timing:
     upload_timeout_s: float = 8.0
     heartbeat_s: float = 1.0
     position_s: float = 0.25
+    busy_s: float = 5.0          # PX4: a download not ACKed keeps the vehicle busy this long
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,8 @@ class VehicleConfig:
     fail_ack: int = m.MAV_MISSION_ERROR
     state_dir: Path | None = None
     timing: Timing = field(default_factory=Timing)
+    #: PX4: simulated seconds until home is known (HOME_POSITION); math.inf = never (no GPS fix)
+    home_s: float = 1.0
 
 
 class Vehicle:
@@ -74,7 +78,8 @@ class Vehicle:
         self.channels: list = []
         self.dirty = False
         self.armed = False
-        self.mode = COPTER_MODES["STABILIZE"] if self.autopilot != "px4" else 0
+        self.mode = COPTER_MODES["STABILIZE"] if self.autopilot != "px4" else px4.HOLD
+        self._t_armed = -math.inf
         self.current_seq = 0 if self.autopilot == "px4" else 1
         self.pose = Pose(*cfg.home[:2], 0.0)
         self.flight: MissionFlight | None = None
@@ -93,6 +98,13 @@ class Vehicle:
 
     def max_items(self, t: int) -> int:
         return {MISSION: self.cfg.max_items, FENCE: self.cfg.max_fence, RALLY: self.cfg.max_rally}[t]
+
+    def sim_s(self, now: float) -> float:
+        """Simulated seconds since start (wall-clock × speedup)."""
+        return (now - self.t0) * self.cfg.speedup
+
+    def home_known(self, now: float) -> bool:
+        return self.autopilot != "px4" or self.sim_s(now) >= self.cfg.home_s
 
     def booting(self, now: float) -> bool:
         return now - self.t0 < self.cfg.boot_s
@@ -131,6 +143,8 @@ class Vehicle:
             chan.send(msg)
 
     def statustext(self, chan, severity: int, text: str) -> None:
+        if self.autopilot == "px4":
+            return      # PX4 reports through EVENT messages (not in this dialect)
         self.send(chan, m.MAVLink_statustext_message(severity, text.encode()[:50]))
 
     def receive(self, msg, chan) -> None:
@@ -160,9 +174,15 @@ class Vehicle:
             srv.handle_request_list(msg, chan)
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             srv.handle_request(msg, chan)
+        elif kind == "MISSION_ACK":
+            if srv is not None:
+                srv.handle_ack(msg)
         elif kind == "MISSION_CLEAR_ALL":
             types = list(self.servers) if mtype == m.MAV_MISSION_TYPE_ALL else [mtype]
-            ok = all(self.servers[t].handle_clear_all(msg, chan) for t in types if t in self.servers)
+            answers = [self.servers[t].handle_clear_all(msg, chan) for t in types if t in self.servers]
+            if None in answers:
+                return      # PX4 busy with a download: ignored
+            ok = all(answers)
             self.send(chan, m.MAVLink_mission_ack_message(msg.get_srcSystem(), msg.get_srcComponent(),
                                                           m.MAV_MISSION_ACCEPTED if ok else m.MAV_MISSION_ERROR,
                                                           mtype))
@@ -199,9 +219,11 @@ class Vehicle:
         now = time.monotonic()
         if c == m.MAV_CMD_COMPONENT_ARM_DISARM:
             if msg.param1 >= 0.5:
-                if self.booting(now):
-                    self._ack_cmd(chan, msg, m.MAV_RESULT_TEMPORARILY_REJECTED)
+                if self.booting(now) or (self.autopilot == "px4" and self.sim_s(now) < px4.ARM_READY_S):
+                    self._ack_cmd(chan, msg, m.MAV_RESULT_TEMPORARILY_REJECTED)   # "heading estimate not stable"
                     return
+                if not self.armed:
+                    self._t_armed = now
                 self.armed = True
                 self._maybe_start()
             else:
@@ -212,6 +234,12 @@ class Vehicle:
                 self.armed, self.flight = False, None
             self._ack_cmd(chan, msg, A)
         elif c == m.MAV_CMD_DO_SET_MODE:
+            if self.autopilot == "px4":
+                result, mode = px4.set_mode_result(msg.param1, msg.param2, msg.param3)
+                self._ack_cmd(chan, msg, result)
+                if mode is not None:
+                    self._set_mode(mode)
+                return
             self._set_mode(int(msg.param2))
             self._ack_cmd(chan, msg, A)
         elif c == m.MAV_CMD_MISSION_START:
@@ -224,6 +252,9 @@ class Vehicle:
             self._ack_cmd(chan, msg, A if self._set_current(int(msg.param1)) else m.MAV_RESULT_DENIED)
         elif c == m.MAV_CMD_REQUEST_MESSAGE:
             wanted = int(msg.param1)
+            if wanted == m.MAVLINK_MSG_ID_HOME_POSITION and not self.home_known(now):
+                self._ack_cmd(chan, msg, m.MAV_RESULT_FAILED)      # no home before the first position fix
+                return
             self._ack_cmd(chan, msg, A)
             if wanted == m.MAVLINK_MSG_ID_HOME_POSITION:
                 self.send(chan, self._home_position())
@@ -298,6 +329,9 @@ class Vehicle:
             if self.flight.done and self.flight.landed:
                 self.armed = False
                 self.broadcast(self._mission_current())
+        if (self.autopilot == "px4" and self.armed and self.flight is None
+                and (now - self._t_armed) * self.cfg.speedup >= px4.DISARM_PREFLIGHT_S):
+            self.armed = False      # COM_DISARM_PRFLT: armed but never took off
         if now - self._t_pos >= self.timing.position_s:
             self._t_pos = now
             self.broadcast(self._position(now))

@@ -37,13 +37,14 @@ def test_upload_read_back_and_verify_an_ardupilot_mission_reporting_what_it_rewr
     assert "verified 34 items" in report.summary()
 
 
-def test_px4_mission_comes_back_exactly_with_no_home_item():
+def test_px4_mission_comes_back_with_no_home_item_and_int_frames():
     mission = sample_mission(10, autopilot="px4")
     with fleet(autopilot="px4") as f, connect(f.urls[0], config=CFG) as link:
         upload_mission(link, 1, mission.items)
         back = download_mission(link, 1)
     report = verify_mission(mission.items, back, "px4")
-    assert report.ok and report.rewrites == () and back[0].command == m.MAV_CMD_NAV_TAKEOFF
+    assert report.ok and back[0].command == m.MAV_CMD_NAV_TAKEOFF
+    assert {(d.field, d.expected, d.actual) for d in report.rewrites} == {("frame", 3.0, 6.0)}
 
 
 def test_verify_reports_a_partial_mission_and_a_wrong_field():

@@ -226,6 +226,7 @@ def test_px4_mode_has_no_home_item_and_requests_items_with_request_int(fleet):
     assert g.recv({"HEARTBEAT"}).autopilot == m.MAV_AUTOPILOT_PX4
     g.send(m.MAVLink_mission_request_list_message(1, 1, 0))
     assert g.recv({"MISSION_COUNT"}).count == 0
+    g.send(m.MAVLink_mission_ack_message(1, 1, m.MAV_MISSION_ACCEPTED, 0))   # PX4 waits for it (see test_sitl_mock_px4)
     ack, reqs = upload_raw(g, [item_msg(i, m.MAV_CMD_NAV_LOITER_TIME, p=(12.7, 0, 0, 0)) for i in range(2)])
     assert ack.type == m.MAV_MISSION_ACCEPTED and {r.get_type() for r in reqs} == {"MISSION_REQUEST_INT"}
     back = download_raw(g)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import MissionFormatError
-from ..link import download_mission
+from ..errors import LinkError, MissionFormatError
+from ..link import download_mission, home_position
 from ..mission.items import Mission
 from ..mission.waypoints import write_waypoints
 from ._vehicles import ProgressBars, add_link_flags, link_config, open_links
@@ -33,12 +33,17 @@ def run(args) -> int:
         items = download_mission(link, args.sysid, progress=lambda d, t: bars.update(args.sysid, d, t, "reading"))
         bars.close()
         autopilot = link.vehicles[args.sysid].autopilot_name
+        home = home_position(link, args.sysid) if autopilot == "px4" else None
     finally:
         for lk in links:
             lk.close()
     autopilot = autopilot if autopilot in ("ardupilot", "px4") else "px4"
     if autopilot == "ardupilot" and not items:
         autopilot = "px4"      # an empty ArduPilot mission has no home item either
-    write_waypoints(Mission(tuple(items), autopilot=autopilot), out)
+    elif autopilot == "px4" and home is None:
+        raise LinkError(f"sysid {args.sysid}: the PX4 vehicle reports no home position (HOME_POSITION): PX4 keeps "
+                        "no home item and sets home at its first position fix — wait for a GPS fix and download "
+                        f"again; {out} not written")
+    write_waypoints(Mission(tuple(items), autopilot=autopilot, home=home), out)
     print(f"sysid {args.sysid}: {len(items)} items written to {out}")
     return 0

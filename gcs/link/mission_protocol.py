@@ -21,7 +21,7 @@ from typing import Sequence
 from ..errors import MissionFormatError, UploadError
 from ..mission.items import MissionItem, command_name
 from .connection import Link, VehicleInfo, m
-from .download import download_mission
+from .download import download_mission, home_position
 from .transfer import (_REQUESTS, FENCE, MISSION, RALLY, TYPE_NAMES, Progress, UploadResult, VehicleBusy, _Rto,
                        ready_vehicle, result_name)
 
@@ -260,4 +260,4 @@ def upload_mission(link: Link, sysid: int, items: Sequence[MissionItem], *, miss
     return _Upload(link, ready_vehicle(link, sysid), items, mission_type, progress).run()
 
 
-__all__ = ["FENCE", "MISSION", "RALLY", "UploadResult", "download_mission", "upload_mission"]
+__all__ = ["FENCE", "MISSION", "RALLY", "UploadResult", "download_mission", "home_position", "upload_mission"]

@@ -10,8 +10,11 @@ so on read-back it returns: item 0 as its home; params it holds in integer field
 LAND param4 as a direction ±1; loiter cross-track as a 0/1 flag; frames in their non-INT form
 (6 → 3, 5 → 0, 11 → 10); DO_/CONDITION_ items without position (frame 0, x = y = z = 0);
 altitudes in whole centimetres; autocontinue always 1.  Rally points come back with whole-metre
-altitudes and fence points without altitude.  A difference of exactly that kind is a *rewrite*
-(reported, accepted); any other difference is a *mismatch*.  PX4 keeps what it is sent.
+altitudes and fence points without altitude.  PX4 (``mavlink_mission.cpp``, measured on PX4 SITL)
+returns global frames in their *_INT form over MISSION_REQUEST_INT (0 → 5, 3 → 6) and stores
+TAKEOFF param1, WAYPOINT param3 and DO_CHANGE_SPEED param4 as 0 and a NaN LOITER_TIME param4 as 0.
+A difference of exactly that kind is a *rewrite* (reported, accepted); any other difference is a
+*mismatch*.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from ..mission.items import MissionItem, command_name
 from .connection import m
 
 C = m
-_K, _I, _Z, _S, _F = "keep", "int", "zero", "sign", "flag"
+_K, _I, _Z, _S, _F, _N = "keep", "int", "zero", "sign", "flag", "nan0"
 #: ArduPilot Copter: what is kept of param1..param4, per command (unlisted commands: kept as sent)
 ARDUPILOT_PARAMS: dict[int, tuple[str, str, str, str]] = {
     C.MAV_CMD_NAV_WAYPOINT: (_I, _Z, _Z, _Z), C.MAV_CMD_NAV_LOITER_UNLIM: (_Z, _Z, _I, _Z),
@@ -60,7 +63,16 @@ _NON_INT_FRAME = {C.MAV_FRAME_GLOBAL_INT: C.MAV_FRAME_GLOBAL,
                   C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: C.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                   C.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: C.MAV_FRAME_GLOBAL_TERRAIN_ALT,
                   C.MAV_FRAME_MISSION: C.MAV_FRAME_GLOBAL}
-_WHY = {_I: "held as an integer", _Z: "not stored", _S: "stored as a direction ±1", _F: "stored as a 0/1 flag"}
+_WHY = {_I: "held as an integer", _Z: "not stored", _S: "stored as a direction ±1", _F: "stored as a 0/1 flag",
+        _N: "NaN stored as 0"}
+#: PX4: what is kept of param1..param4 (unlisted commands: kept as sent)
+PX4_PARAMS: dict[int, tuple[str, str, str, str]] = {
+    C.MAV_CMD_NAV_TAKEOFF: (_Z, _K, _K, _K), C.MAV_CMD_NAV_WAYPOINT: (_K, _K, _Z, _K),
+    C.MAV_CMD_NAV_LOITER_TIME: (_K, _K, _K, _N), C.MAV_CMD_DO_CHANGE_SPEED: (_K, _K, _K, _Z),
+}
+#: PX4 sends global frames back in their *_INT form over MISSION_REQUEST_INT
+_INT_FRAME = {C.MAV_FRAME_GLOBAL: C.MAV_FRAME_GLOBAL_INT,
+              C.MAV_FRAME_GLOBAL_RELATIVE_ALT: C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 
 
 @dataclass(frozen=True)
@@ -127,6 +139,8 @@ def _param_rewrite(kind: str, sent: float, got: float) -> bool:
         return got in (-1.0, 1.0) and (got < 0) == (not math.isnan(sent) and sent < 0)
     if kind == _F:
         return got == (1.0 if (not math.isnan(sent) and sent > 0) else 0.0)
+    if kind == _N:
+        return math.isnan(sent) and got == 0.0
     if kind == _I:
         return math.isfinite(sent) and got == float(int(got)) and abs(got) == math.trunc(abs(sent))
     return False
@@ -135,7 +149,7 @@ def _param_rewrite(kind: str, sent: float, got: float) -> bool:
 def _compare(e: MissionItem, a: MissionItem, autopilot: str, alt_tol: float) -> list[FieldDiff]:
     out: list[FieldDiff] = []
     name = command_name(e.command)
-    ardu = autopilot == "ardupilot"
+    ardu, px4 = autopilot == "ardupilot", autopilot == "px4"
 
     def diff(fld, ev, av, rewrite, why=""):
         out.append(FieldDiff(e.seq, name, fld, float(ev), float(av), rewrite, why))
@@ -156,7 +170,9 @@ def _compare(e: MissionItem, a: MissionItem, autopilot: str, alt_tol: float) -> 
         if a.frame != e.frame:
             ok = ardu and (_NON_INT_FRAME.get(e.frame, e.frame) == a.frame or
                            (mt == m.MAV_MISSION_TYPE_FENCE and a.frame == m.MAV_FRAME_GLOBAL))
-            diff("frame", e.frame, a.frame, ok, "returned in its non-INT form" if ok else "")
+            ok_px4 = px4 and _INT_FRAME.get(e.frame) == a.frame
+            diff("frame", e.frame, a.frame, ok or ok_px4, "returned in its non-INT form" if ok else
+                 "PX4: returned in its *_INT form" if ok_px4 else "")
         for fld in ("x", "y"):
             if getattr(a, fld) != getattr(e, fld):
                 diff(fld, getattr(e, fld), getattr(a, fld), False, "lat/lon must match to 1e-7°")
@@ -174,12 +190,15 @@ def _compare(e: MissionItem, a: MissionItem, autopilot: str, alt_tol: float) -> 
     elif ardu and mt == m.MAV_MISSION_TYPE_FENCE:
         kinds = (_I if e.command in (C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
                                      C.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION) else _K, _Z, _Z, _Z)
+    elif px4 and mt == m.MAV_MISSION_TYPE_MISSION:
+        kinds = PX4_PARAMS.get(e.command, (_K,) * 4)
     else:
         kinds = (_K,) * 4
+    who = "ArduPilot" if ardu else "PX4"
     for i, (kind, ev, av) in enumerate(zip(kinds, e.params, a.params), start=1):
         if not _f32_same(ev, av):
             ok = kind != _K and _param_rewrite(kind, ev, av)
-            diff(f"param{i}", ev, av, ok, f"ArduPilot: {_WHY[kind]}" if ok else "")
+            diff(f"param{i}", ev, av, ok, f"{who}: {_WHY[kind]}" if ok else "")
     if a.autocontinue != e.autocontinue:
         diff("autocontinue", e.autocontinue, a.autocontinue, ardu and a.autocontinue == 1,
              "ArduPilot always returns 1" if ardu else "")

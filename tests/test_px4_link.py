@@ -1,0 +1,105 @@
+"""gcs against the PX4-faithful mock: upload verified through PX4's frame conversions and field rewrites,
+strictly sequential read-back (robust to reordering), every download ACKed, home from HOME_POSITION."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from gcs.cli import main
+from gcs.config import LinkConfig
+from gcs.link import connect, download_mission, upload_mission, verify_mission
+from gcs.mission.items import MissionItem
+from gcs.mission.waypoints import read_waypoints
+from sitl_mock import FaultConfig, Timing
+from sitl_mock.dialect import mavlink2 as m
+from sitl_mock.testing import FAST_TIMING, fleet, sample_mission
+
+CFG = LinkConfig(timeout_s=0.25, min_timeout_s=0.02, max_retries=8, final_ack_retries=2,
+                 heartbeat_timeout_s=3.0, boot_wait_s=5.0)
+QUICK = ["--quiet"]
+
+
+@pytest.fixture(scope="module")
+def px4_plan(tmp_path_factory):
+    out = tmp_path_factory.mktemp("px4plan") / "plan"
+    assert main(["plan", "--area", "examples/paper_site.geojson", "--autopilot", "px4", "--out", str(out)]) == 0
+    return out
+
+
+def test_gcs_upload_verifies_a_px4_plan_and_lists_px4s_conversions(px4_plan, capsys):
+    with fleet(5, autopilot="px4") as f:
+        args = ["upload", str(px4_plan)] + [a for u in f.urls for a in ("--connect", u)]
+        assert main(args) == 0
+        held = [f.vehicle(s).items[0] for s in range(1, 6)]
+    out = capsys.readouterr().out
+    assert out.count("ok: verified") == 5, out
+    assert "kept as px4 stores them: NAV_TAKEOFF frame" in out and "PX4: returned in its *_INT form" in out
+    assert all(len(items) > 0 and items[0].command == m.MAV_CMD_NAV_TAKEOFF for items in held)
+
+
+def test_px4_field_rewrites_are_accepted_and_reported_others_are_not():
+    base = sample_mission(3, autopilot="px4")
+    items = list(base.items)
+    items[0] = dataclasses.replace(items[0], param1=15.0)                               # TAKEOFF pitch
+    items[1] = dataclasses.replace(items[1], param3=5.0)                                # WAYPOINT pass radius
+    items[4] = dataclasses.replace(items[4], param4=math.nan)                           # LOITER_TIME
+    items.insert(1, MissionItem.cmd(m.MAV_CMD_DO_CHANGE_SPEED, 1, 7.5, -1, 1))          # param4 -> 0
+    items.append(MissionItem.cmd(m.MAV_CMD_NAV_RETURN_TO_LAUNCH))                       # frame 2: accepted
+    items = [dataclasses.replace(it, seq=i) for i, it in enumerate(items)]
+    with fleet(autopilot="px4") as f, connect(f.urls[0], config=CFG) as link:
+        upload_mission(link, 1, items)
+        back = download_mission(link, 1)
+    report = verify_mission(items, back, "px4")
+    assert report.ok, report.summary()
+    got = {(d.command, d.field) for d in report.rewrites if d.field != "frame"}
+    assert got == {("NAV_TAKEOFF", "param1"), ("NAV_WAYPOINT", "param3"), ("NAV_LOITER_TIME", "param4"),
+                   ("DO_CHANGE_SPEED", "param4")}
+    assert not verify_mission(items, back, "ardupilot").ok          # the same read-back is no ArduPilot's
+    wrong = [dataclasses.replace(back[2], param2=back[2].param2 + 1) if i == 2 else b for i, b in enumerate(back)]
+    assert not verify_mission(items, wrong, "px4").ok
+
+
+def test_read_back_is_sequential_so_loss_duplicates_and_reordering_do_not_defeat_a_px4_download():
+    mission = sample_mission(60, autopilot="px4")
+    faults = FaultConfig(loss=0.1, duplicate=0.3, reorder=0.05, seed=3)
+    with fleet(autopilot="px4", faults=faults) as f, connect(f.urls[0], config=CFG) as link:
+        upload_mission(link, 1, mission.items)
+        for _ in range(3):
+            back = download_mission(link, 1)
+            assert verify_mission(mission.items, back, "px4").ok
+
+
+def test_every_download_is_acknowledged_so_px4_takes_an_upload_at_once():
+    slow = dataclasses.replace(FAST_TIMING, busy_s=60.0)        # un-ACKed, it would stay busy for a minute
+    mission = sample_mission(4, autopilot="px4")
+    with fleet(autopilot="px4", timing=slow) as f, connect(f.urls[0], config=CFG) as link:
+        assert download_mission(link, 1) == []
+        upload_mission(link, 1, mission.items)
+        assert len(download_mission(link, 1)) == len(mission.items)
+        upload_mission(link, 1, mission.items[:2])
+
+
+def test_download_takes_home_from_home_position(tmp_path):
+    mission = sample_mission(5, autopilot="px4")
+    out = tmp_path / "back.waypoints"
+    with fleet(autopilot="px4", home_s=0.0) as f, connect(f.urls[0], config=CFG) as link:
+        upload_mission(link, 1, mission.items)
+        link.close()
+        assert main(["download", "--connect", f.urls[0], "--sysid", "1", "--out", str(out)] + QUICK) == 0
+        home = f.vehicle(1).cfg.home
+    back = read_waypoints(out, autopilot="px4")
+    assert (back.home.x, back.home.y) == (round(home[0] * 1e7), round(home[1] * 1e7))
+    assert abs(back.home.alt_m - home[2]) < 0.01
+    assert [it.command for it in back.items] == [it.command for it in mission.items]
+
+
+def test_download_without_a_px4_home_says_so_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "back.waypoints"
+    with fleet(autopilot="px4", home_s=math.inf) as f:
+        assert main(["download", "--connect", f.urls[0], "--sysid", "1", "--out", str(out)] + QUICK) == 1
+    err = capsys.readouterr().err
+    assert "reports no home position (HOME_POSITION)" in err and "not written" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
