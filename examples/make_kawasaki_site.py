@@ -1,8 +1,15 @@
-"""Build ``examples/kawasaki_site.geojson``: a site (DESIGN.md §2) on real buildings of Kawasaki, Japan.
+"""Build ``examples/kawasaki_site.geojson`` and ``examples/kawasaki_raw_site.geojson``: sites (DESIGN.md §2)
+on real buildings of Kawasaki, Japan.
 
 Run from the repository root::
 
-    /work/venv/bin/python examples/make_kawasaki_site.py [--source bd_demo.json] [--out FILE]
+    python examples/make_kawasaki_site.py [--source bd_demo.json] [--out FILE] [--raw-out FILE]
+
+``kawasaki_raw_site.geojson`` holds the buildings *as exported*: every source
+feature unchanged (its geometry, invalid footprints included, and its
+properties) with ``"role": "building"`` added, then the same area, home,
+no-fly zone and users as ``kawasaki_site.geojson``.  ``gcs plan`` repairs its
+invalid footprints, one warning each.
 
 Source: pybdshadow's ``example/data/bd_demo.json`` (ni1o1/pybdshadow, commit
 e2665ee7, BSD-3-Clause, see NOTICE): 1,374 building footprints, 3–96 m tall
@@ -11,8 +18,8 @@ e2665ee7, BSD-3-Clause, see NOTICE): 1,374 building footprints, 3–96 m tall
 * feature *i* of the output is building *i* of ``bd_demo.json`` (role
   ``obstacle``, ``height_m`` = its ``height``, ``pybdshadow_id`` = its ``id``);
   the three self-intersecting footprints (features 8, 638 and 910) are mended
-  with ``shapely.make_valid``, keeping the largest polygon part, so the file
-  loads without ``repair=True``;
+  with :func:`gcs.repair.conservative_repair` (every point any reading of the
+  ring encloses), so the file loads without repair (``--strict``);
 * the area is the footprints' bounding box (rounded outwards to 1e-8°);
 * home is the point 20 m inside the south edge, closest to that edge's middle,
   at least :data:`HOME_CLEARANCE_M` from every building;
@@ -48,11 +55,13 @@ from gcs import geojson as gj                # noqa: E402
 from gcs.errors import GcsError, SiteError  # noqa: E402
 from gcs.geo import LocalFrame              # noqa: E402
 from gcs.output import write_atomic         # noqa: E402
+from gcs.repair import conservative_repair  # noqa: E402
 from gcs.scenario import dumps_geojson      # noqa: E402
 from gcs.site import parse_site             # noqa: E402
 
 SOURCE = Path("/work/shared/data/buildings/bd_demo.json")
 OUT = ROOT / "examples" / "kawasaki_site.geojson"
+RAW_OUT = ROOT / "examples" / "kawasaki_raw_site.geojson"
 DECIMALS = 8
 N_USERS = 50
 USER_SEED = 7
@@ -68,20 +77,18 @@ _SLACK_M = 2.0             # extra clearance asked for, so rounding to 1e-8° ca
 def repaired_footprints(features: list, source: str) -> tuple[np.ndarray, list[int]]:
     """Footprints (lon/lat degrees) of the source buildings, invalid ones mended; and the mended indices.
 
-    ``shapely.make_valid`` keeps every point a self-intersecting ring encloses;
-    of its output only the largest polygon part is kept (the others are slivers
-    or stray lines), so every footprint stays one valid Polygon.
+    :func:`gcs.repair.conservative_repair` keeps every point any reading of a
+    self-intersecting ring encloses (a footprint may become a MultiPolygon).
     """
     shapes = shapely.from_geojson([json.dumps(f["geometry"]) for f in features])
     mended = [int(i) for i in np.flatnonzero(~shapely.is_valid(shapes))]
     for i in mended:
-        fixed = shapely.make_valid(shapes[i])
-        parts = [g for g in shapely.get_parts(fixed) if g.geom_type == "Polygon" and g.area > 0]
-        if not parts:
-            raise SiteError(f"{source}: feature {i}: make_valid left no polygon; cannot mend the footprint")
-        shapes[i] = max(parts, key=lambda g: g.area)
+        fixed = conservative_repair(shapes[i])
+        if fixed is None:
+            raise SiteError(f"{source}: feature {i}: the ring encloses no area; cannot mend the footprint")
+        shapes[i] = fixed
     kinds = {g.geom_type for g in shapes}
-    if kinds != {"Polygon"}:
+    if not kinds <= {"Polygon", "MultiPolygon"}:
         raise SiteError(f"{source}: expected Polygon footprints only, found {sorted(kinds)}")
     return shapes, mended
 
@@ -211,6 +218,46 @@ def build_collection(source_data: dict, source: str) -> tuple[dict, list[int]]:
     return {"type": "FeatureCollection", "gcs:example": meta, "features": feats}, mended
 
 
+def build_raw_collection(source_data: dict, source: str, site: dict) -> dict:
+    """The buildings *as exported* (source features with ``role`` = ``building`` added) + ``site``'s others."""
+    features = gj.features_of(source_data, source)
+    feats = [{"type": "Feature", "properties": {"role": "building", **(f.get("properties") or {})},
+              "geometry": f["geometry"]} for f in features]
+    feats += site["features"][len(features):]
+    meta = dict(site["gcs:example"], obstacle_features=f"0-{len(features) - 1} (= bd_demo.json features, "
+                "as exported: invalid footprints left in)", mended_features=[])
+    head = {"type": "FeatureCollection"}
+    if "crs" in source_data:
+        head["crs"] = source_data["crs"]
+    return {**head, "gcs:example": meta, "features": feats}
+
+
+def dumps_raw(collection: dict) -> str:
+    """GeoJSON text, one feature per line, numbers as the source wrote them (Python's shortest repr)."""
+    head = json.dumps({k: v for k, v in collection.items() if k != "features"}, ensure_ascii=False)
+    lines = [json.dumps(f, ensure_ascii=False, allow_nan=False) for f in collection["features"]]
+    return head[:-1] + ', "features": [\n' + ",\n".join(lines) + "\n]}\n"
+
+
+def check_raw(text: str, out: str, mended: list[int]) -> None:
+    """The raw site loads with one repair warning per invalid footprint, and ``repair=False`` refuses it."""
+    site = parse_site(json.loads(text), source=out)
+    repaired = [int(w.split("feature ")[1].split(" ")[0]) for w in site.warnings if "repaired" in w]
+    if repaired != [i for i in mended if not _valid_locally(site, json.loads(text), i)] or not repaired:
+        raise SiteError(f"{out}: expected repair warnings for invalid footprints, got {site.warnings}")
+    try:
+        parse_site(json.loads(text), source=out, repair=False)
+    except SiteError:
+        return
+    raise SiteError(f"{out}: loads without repair: no invalid footprint left in")
+
+
+def _valid_locally(site, data: dict, i: int) -> bool:
+    """Whether source feature ``i`` is valid once projected (a tiny self-intersection may vanish)."""
+    geom = shapely.from_geojson(json.dumps(data["features"][i]["geometry"]))
+    return bool(site.frame.geometry_to_local(geom).is_valid)
+
+
 def check(text: str, out: str, n_buildings: int) -> str:
     """Load ``text`` as the loader will (no repair) and check the promises; a one-line summary."""
     site = parse_site(json.loads(text), source=out)
@@ -240,16 +287,23 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="Build examples/kawasaki_site.geojson from pybdshadow's bd_demo.json.")
     p.add_argument("--source", type=Path, default=SOURCE, help=f"bd_demo.json (default {SOURCE})")
     p.add_argument("--out", type=Path, default=OUT, help=f"site GeoJSON to write (default {OUT.relative_to(ROOT)})")
+    p.add_argument("--raw-out", type=Path, default=RAW_OUT,
+                   help=f"the as-exported site to write (default {RAW_OUT.relative_to(ROOT)})")
     args = p.parse_args(argv)
     try:
-        collection, mended = build_collection(gj.read_json(args.source), str(args.source))
+        source_data = gj.read_json(args.source)
+        collection, mended = build_collection(source_data, str(args.source))
         text = dumps_geojson(collection, decimals=DECIMALS)
         summary = check(text, str(args.out), len(collection["features"]) - 3 - N_USERS)
+        raw = dumps_raw(build_raw_collection(source_data, str(args.source), collection))
+        check_raw(raw, str(args.raw_out), mended)
         write_atomic(args.out, text)
+        write_atomic(args.raw_out, raw)
     except GcsError as exc:
         print(f"make_kawasaki_site: error: {exc}", file=sys.stderr)
         return 2
-    print(f"wrote {args.out}: {summary}; mended footprints {mended} with make_valid (largest part)")
+    print(f"wrote {args.out}: {summary}; mended footprints {mended} conservatively (gcs.repair)")
+    print(f"wrote {args.raw_out}: the same site with the {len(mended)} invalid footprints left in")
     return 0
 
 

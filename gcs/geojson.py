@@ -22,11 +22,15 @@ from .errors import SiteError
 ROLES = ("area", "user", "obstacle", "nofly", "home")
 POLYGON_ROLES = ("area", "obstacle", "nofly")
 POINT_ROLES = ("user", "home")
+#: common spellings of a role → the role (compared lower-cased, stripped)
+ROLE_ALIASES = {"no-fly": "nofly", "no_fly": "nofly", "no fly": "nofly", "building": "obstacle"}
+#: radius (m) of the disc a Point obstacle (a mast, a tree) stands on when it gives no ``radius_m``
+DEFAULT_POINT_RADIUS_M = 5.0
 #: metres per storey when only OSM ``building:levels`` gives a height
 METRES_PER_LEVEL = 3.0
 _HEIGHT_RE = re.compile(r"^\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*(?:m|metres|meters)?\s*$")
 _WGS84_CRS = ("crs84", "epsg::4326", "epsg:4326")
-_ROLES_TEXT = ", ".join(ROLES)
+_ROLES_TEXT = ", ".join(ROLES) + " (aliases: " + ", ".join(ROLE_ALIASES) + ")"
 
 
 def read_json(path: str | os.PathLike) -> dict[str, Any]:
@@ -70,8 +74,13 @@ def features_of(data: Any, source: str) -> list:
     return feats
 
 
-def role_of(feature: Any, where: str) -> tuple[str, dict]:
-    """(role, properties) of a feature; a feature without role but with an OSM ``building`` is an obstacle."""
+def role_of(feature: Any, where: str) -> tuple[str | None, dict]:
+    """(role, properties) of a feature, aliases resolved (:data:`ROLE_ALIASES`).
+
+    A feature without role but with an OSM ``building`` tag is an obstacle; one
+    with neither (an OSM road, say) has role ``None``: the caller skips it.  An
+    unrecognised role is an error, since a typo must never make an obstacle vanish.
+    """
     if not isinstance(feature, dict) or feature.get("type") != "Feature":
         raise SiteError(f"{where}: not a GeoJSON Feature (needs \"type\": \"Feature\", geometry, properties)")
     props = feature.get("properties")
@@ -84,11 +93,12 @@ def role_of(feature: Any, where: str) -> tuple[str, dict]:
         building = props.get("building")
         if building is not None and str(building).lower() != "no":
             return "obstacle", props
-        raise SiteError(f"{where}: has no properties.role; set it to one of {_ROLES_TEXT} "
-                        "(or give an OSM 'building' tag for an obstacle)")
-    if not isinstance(role, str) or role.strip().lower() not in ROLES:
+        return None, props
+    key = role.strip().lower() if isinstance(role, str) else None
+    key = ROLE_ALIASES.get(key, key)
+    if key not in ROLES:
         raise SiteError(f"{where}: unknown role {role!r}; use one of {_ROLES_TEXT}")
-    return role.strip().lower(), props
+    return key, props
 
 
 def _number(value: Any) -> bool:
@@ -159,6 +169,30 @@ def point(geometry: Any, where: str) -> tuple[float, float]:
     if not isinstance(geometry, dict) or geometry.get("type") != "Point":
         raise SiteError(f"{where}: geometry is {_kind(geometry)}; this role needs a Point")
     return position(geometry.get("coordinates"), where)
+
+
+def points(geometry: Any, where: str) -> list[tuple[float, float]]:
+    """A Point or MultiPoint geometry → list of (lon, lat) (a QGIS export of users is often a MultiPoint)."""
+    kind = geometry.get("type") if isinstance(geometry, dict) else None
+    if kind == "Point":
+        return [point(geometry, where)]
+    if kind != "MultiPoint":
+        raise SiteError(f"{where}: geometry is {_kind(geometry)}; this role needs a Point or MultiPoint")
+    coords = geometry.get("coordinates")
+    if not isinstance(coords, list) or not coords:
+        raise SiteError(f"{where}: MultiPoint is empty; give at least one [longitude, latitude] position")
+    return [position(p, f"{where}, point {k}") for k, p in enumerate(coords)]
+
+
+def radius_m(props: dict, where: str) -> float:
+    """Radius (m) of a Point obstacle: ``radius_m``, else :data:`DEFAULT_POINT_RADIUS_M`."""
+    value = props.get("radius_m")
+    if value is None:
+        return DEFAULT_POINT_RADIUS_M
+    if not _number(value) or not math.isfinite(value) or value <= 0:
+        raise SiteError(f"{where}: radius_m = {_short(value)} is not a positive number; give the radius "
+                        f"of the obstacle's footprint in metres (default {DEFAULT_POINT_RADIUS_M:g})")
+    return float(value)
 
 
 def height_m(props: dict, where: str) -> float:

@@ -15,7 +15,14 @@ Decisions the contract leaves open:
 * every coordinate must lie within :data:`MAX_SITE_RADIUS_M` of home (catches a
   typo'd coordinate that would silently blow the grid up);
 * the parts of a MultiPolygon are unioned (an antimeridian-split shape becomes
-  one polygon again; overlapping parts are merged).
+  one polygon again; overlapping parts are merged);
+* invalid obstacle / no-fly footprints are repaired conservatively by default
+  (:mod:`gcs.repair`), each repair a warning; ``repair=False`` (``--strict``)
+  refuses them; an invalid area is always refused;
+* a Point (or MultiPoint) obstacle stands on a disc of ``radius_m``
+  (default :data:`gcs.geojson.DEFAULT_POINT_RADIUS_M`); MultiPoint users are
+  one GU per point; features with no role and no building tag are skipped,
+  counted in one warning.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from shapely.geometry.base import BaseGeometry
 from . import geojson as gj
 from .errors import ConfigError, SiteError
 from .geo import LocalFrame, uniform_points
+from .repair import conservative_repair
 
 #: no coordinate of a site may be farther than this from home (m)
 MAX_SITE_RADIUS_M = 100_000.0
@@ -40,6 +48,8 @@ MAX_SITE_RADIUS_M = 100_000.0
 _SNAP_M = 1e-6
 #: parts closer than this (m) after the snapped union are closed up as one shape
 _GAP_M = 1e-3
+#: segments per quarter circle of a Point obstacle's disc (the polygon circumscribes the disc)
+_DISC_QUAD_SEGS = 16
 
 
 @dataclass(frozen=True)
@@ -87,8 +97,9 @@ class _Raw:
     role: str
     props: dict
     rings: tuple[tuple[np.ndarray, ...], ...] = ()   # polygons → rings (lon, lat), shell first
-    lonlat: tuple[float, float] | None = None        # points
+    pts: tuple[tuple[float, float], ...] = ()        # Point / MultiPoint positions (lon, lat)
     height_m: float = 0.0                            # obstacles
+    radius_m: float = 0.0                            # Point obstacles: radius of their disc
     uid: str = ""                                    # users: properties.id, else the Feature's id
 
     @property
@@ -97,14 +108,14 @@ class _Raw:
 
 
 def load_site(path: str | os.PathLike, *, home: tuple[float, float] | None = None,
-              users: int | None = None, seed: int = 0, repair: bool = False) -> Site:
+              users: int | None = None, seed: int = 0, repair: bool = True) -> Site:
     """Read and validate a site GeoJSON file (DESIGN.md §2); see :func:`parse_site`."""
     return parse_site(gj.read_json(path), source=os.fspath(path), home=home, users=users, seed=seed,
                       repair=repair)
 
 
 def parse_site(data: dict, *, source: str = "<site>", home: tuple[float, float] | None = None,
-               users: int | None = None, seed: int = 0, repair: bool = False) -> Site:
+               users: int | None = None, seed: int = 0, repair: bool = True) -> Site:
     """Validate a parsed GeoJSON FeatureCollection and project it to the local frame centred on home.
 
     ``home`` is ``(lat, lon)`` degrees (``--home``), used when the file has no
@@ -114,16 +125,22 @@ def parse_site(data: dict, *, source: str = "<site>", home: tuple[float, float] 
     Geometry comes out in metres (east, north) of the aeqd frame of :mod:`gcs.geo`;
     obstacle heights in metres above ground (= above home: flat ground).
     Any problem raises a :class:`SiteError` naming ``source`` and the feature index.
-    ``repair=True`` mends invalid obstacle / no-fly footprints (e.g. the
-    self-intersecting OSM outlines found in real data) with ``shapely.make_valid``,
-    which keeps every point they enclose, and says so in ``warnings``; an invalid
-    area is always an error.
+    ``repair=True`` (the default) mends invalid obstacle / no-fly footprints
+    (e.g. the self-intersecting outlines found in real building data)
+    conservatively, :func:`gcs.repair.conservative_repair`, one warning per
+    repair naming the feature; ``repair=False`` refuses them.  An invalid area
+    is always an error.
     """
     feats = gj.features_of(data, source)
-    raws = [_check_feature(f, i, source) for i, f in enumerate(feats)]
+    checked = [_check_feature(f, i, source) for i, f in enumerate(feats)]
+    raws = [x for x in checked if x is not None]
+    skipped = [i for i, x in enumerate(checked) if x is None]
     by_role = {r: [x for x in raws if x.role == r] for r in gj.ROLES}
     _check_counts(by_role, source, users)
     warnings: list[str] = []
+    if skipped:
+        warnings.append(f"{source}: {len(skipped)} feature{'s' if len(skipped) > 1 else ''} with no "
+                        f"properties.role and no building tag skipped ({_listed(skipped)})")
     home_lon, home_lat, home_text = _home(by_role["home"], home, source, warnings)
     frame = LocalFrame(home_lat, home_lon)
 
@@ -145,18 +162,19 @@ def parse_site(data: dict, *, source: str = "<site>", home: tuple[float, float] 
 
     user_raws = by_role["user"]
     if user_raws:
-        xy = np.array([points[x.index] for x in user_raws], dtype=float).reshape(-1, 2)
+        xy = np.concatenate([points[x.index] for x in user_raws]).reshape(-1, 2)
+        owner = [x.index for x in user_raws for _ in x.pts]
+        all_ids = [x.uid if len(x.pts) == 1 else f"{x.uid}.{k}" for x in user_raws for k in range(len(x.pts))]
         inside = shapely.intersects_xy(area, xy[:, 0], xy[:, 1])
         if not inside.any():
-            raise SiteError(f"{source}: all {len(user_raws)} users lie outside the area (feature "
+            raise SiteError(f"{source}: all {len(xy)} users lie outside the area (feature "
                             f"{area_raw.index}); check the user points or the area polygon")
         if not inside.all():
-            out = [x.index for x, ok in zip(user_raws, inside) if not ok]
-            listed = ", ".join(map(str, out[:10])) + (", …" if len(out) > 10 else "")
-            warnings.append(f"{source}: {len(out)} of {len(user_raws)} users lie outside the area and "
-                            f"were dropped (feature{'s' if len(out) > 1 else ''} {listed})")
+            out = sorted({o for o, ok in zip(owner, inside) if not ok})
+            warnings.append(f"{source}: {int((~inside).sum())} of {len(xy)} users lie outside the area and "
+                            f"were dropped (feature{'s' if len(out) > 1 else ''} {_listed(out)})")
         xy = xy[inside]
-        ids = tuple(x.uid for x, ok in zip(user_raws, inside) if ok)
+        ids = tuple(u for u, ok in zip(all_ids, inside) if ok)
         generated = False
     else:
         xy = uniform_points(area, users, np.random.default_rng(seed))
@@ -169,15 +187,23 @@ def parse_site(data: dict, *, source: str = "<site>", home: tuple[float, float] 
                 warnings=tuple(warnings), users_generated=generated)
 
 
-def _check_feature(feature, index: int, source: str) -> _Raw:
-    """Role, properties and degree coordinates of one feature (checks done in :mod:`gcs.geojson`)."""
+def _check_feature(feature, index: int, source: str) -> _Raw | None:
+    """Role, properties and degree coordinates of one feature (checks done in :mod:`gcs.geojson`);
+    None for a feature to skip (no role, no building tag)."""
     role, props = gj.role_of(feature, f"{source}: feature {index}")
+    if role is None:
+        return None
     where = f"{source}: feature {index} ({role})"
     geometry = feature.get("geometry")
-    if role in gj.POINT_ROLES:
+    if role == "home":
+        return _Raw(index, role, props, pts=(gj.point(geometry, where),))
+    if role == "user":
         uid = props.get("id", feature.get("id"))
-        return _Raw(index, role, props, lonlat=gj.point(geometry, where),
+        return _Raw(index, role, props, pts=tuple(gj.points(geometry, where)),
                     uid=f"user{index}" if uid is None else str(uid))
+    if role == "obstacle" and isinstance(geometry, dict) and geometry.get("type") in ("Point", "MultiPoint"):
+        return _Raw(index, role, props, pts=tuple(gj.points(geometry, where)),
+                    height_m=gj.height_m(props, where), radius_m=gj.radius_m(props, where))
     rings = gj.polygons(geometry, where)
     height = gj.height_m(props, where) if role == "obstacle" else 0.0
     return _Raw(index, role, props, rings=tuple(tuple(p) for p in rings), height_m=height)
@@ -209,7 +235,7 @@ def _home(homes: list[_Raw], home: tuple[float, float] | None, source: str,
           warnings: list[str]) -> tuple[float, float, str]:
     """(lon, lat, description) of home: the ``home`` feature, else ``home`` = (lat, lon), else an error."""
     if homes:
-        lon, lat = homes[0].lonlat
+        lon, lat = homes[0].pts[0]
         if home is not None:
             warnings.append(f"{source}: --home ignored: the file's home point (feature {homes[0].index}) is used")
         return lon, lat, f"feature {homes[0].index}"
@@ -230,16 +256,17 @@ def _project(raws: list[_Raw], frame: LocalFrame, source: str,
              repairs: list[str] | None = None) -> tuple[dict, dict]:
     """Project every coordinate in one pyproj call; build, check and merge the local shapes.
 
-    Returns ({feature index: geometry}, {feature index: (east, north)}).  With a
+    Returns ({feature index: geometry}, {feature index: (k, 2) east, north}).  With a
     ``repairs`` list, invalid obstacle / no-fly parts are mended and noted there.
+    A Point obstacle becomes a polygon circumscribing its disc of ``radius_m``.
     """
     chunks, owners = [], []
     for x in raws:
         for poly in x.rings:
             chunks.extend(poly)
             owners.extend([x.index] * len(poly))
-        if x.lonlat is not None:
-            chunks.append(np.array([x.lonlat]))
+        if x.pts:
+            chunks.append(np.array(x.pts, dtype=float))
             owners.append(x.index)
     sizes = np.array([len(c) for c in chunks], dtype=int)
     lonlat = np.concatenate(chunks)
@@ -257,8 +284,12 @@ def _project(raws: list[_Raw], frame: LocalFrame, source: str,
     pieces = iter(np.split(local, np.cumsum(sizes)[:-1]))
     shapes, points = {}, {}
     for x in raws:
-        if x.lonlat is not None:
-            points[x.index] = tuple(next(pieces)[0])
+        if x.pts:
+            points[x.index] = next(pieces)
+            if x.role == "obstacle":
+                grown = x.radius_m / math.cos(math.pi / (4 * _DISC_QUAD_SEGS))
+                discs = [Point(*p).buffer(grown, quad_segs=_DISC_QUAD_SEGS) for p in points[x.index]]
+                shapes[x.index] = discs[0] if len(discs) == 1 else _merge(discs)
             continue
         parts = []
         for p, poly in enumerate(x.rings):
@@ -299,14 +330,13 @@ def _reason_text(reason: str, frame: LocalFrame) -> str:
 
 
 def _repair(part: Polygon, where: str, frame: LocalFrame, repairs: list[str]) -> BaseGeometry:
-    """``shapely.make_valid`` keeping only the polygonal pieces; the note goes to ``repairs``."""
-    fixed = shapely.make_valid(part)
-    if fixed.geom_type == "GeometryCollection":
-        fixed = shapely.union_all([g for g in fixed.geoms if g.geom_type in ("Polygon", "MultiPolygon")])
-    if fixed.is_empty or fixed.area <= 0:
+    """:func:`gcs.repair.conservative_repair`; the note goes to ``repairs``."""
+    fixed = conservative_repair(part)
+    if fixed is None:
         return part  # nothing to keep: let the check report the original problem
     reason = _reason_text(shapely.is_valid_reason(part), frame)
-    repairs.append(f"{where}: invalid polygon ({reason}) repaired with shapely.make_valid")
+    repairs.append(f"{where}: invalid polygon ({reason}) repaired conservatively: the footprint flown around "
+                   f"is every area any reading of its rings encloses ({fixed.area:.1f} m²; --strict refuses)")
     return fixed
 
 
@@ -321,6 +351,11 @@ def _merge(parts: list[Polygon]) -> BaseGeometry:
             grown = shapely.union_all([p.buffer(_GAP_M, join_style="mitre") for p in pieces])
             merged = grown.buffer(-_GAP_M, join_style="mitre")
     return merged
+
+
+def _listed(indices: list[int]) -> str:
+    """"3, 5, 9" (the first ten feature indices, then "…")."""
+    return ", ".join(map(str, indices[:10])) + (", …" if len(indices) > 10 else "")
 
 
 def _name(props: dict) -> str:

@@ -169,7 +169,7 @@ def test_scenario_into_a_missing_folder_exits_2_and_writes_nothing(tmp_path, cap
 
 @pytest.fixture(scope="module")
 def kawasaki():
-    return load_site(KAWASAKI)          # repair=False: the committed file must be valid as it is
+    return load_site(KAWASAKI, repair=False)   # the committed file must be valid as it is
 
 
 def test_kawasaki_example_loads_without_repair_or_warnings(kawasaki):
@@ -204,10 +204,11 @@ def test_generator_rebuilds_the_committed_file_byte_for_byte(tmp_path, capsys):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     out = tmp_path / "k.geojson"
-    assert module.main(["--source", str(BD_DEMO), "--out", str(out)]) == 0
+    assert module.main(["--source", str(BD_DEMO), "--out", str(out), "--raw-out", str(tmp_path / "raw.geojson")]) == 0
     assert "mended footprints [8, 638, 910]" in capsys.readouterr().out
+    assert (tmp_path / "raw.geojson").read_bytes() == (ROOT / "examples" / "kawasaki_raw_site.geojson").read_bytes()
     assert out.read_bytes() == KAWASAKI.read_bytes()
-    assert [p.name for p in tmp_path.iterdir()] == ["k.geojson"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["k.geojson", "raw.geojson"]
 
 
 def test_hp_method_and_q_learning_method_flags_do_not_collide(tmp_path, capsys):

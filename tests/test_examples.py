@@ -14,7 +14,10 @@ def test_kawasaki_config_sets_the_documented_band_and_cell():
     assert cfg.swarm.tails == 4 and cfg.deploy.threshold == 0.9          # untouched default
 
 
-def test_every_example_site_loads_without_warnings():
+def test_every_example_site_loads_without_warnings_but_the_one_as_exported():
     for path in sorted(EXAMPLES.glob("*.geojson")):
         site = load_site(path)
+        if path.name == "kawasaki_raw_site.geojson":   # its broken footprints are repaired, one warning each
+            assert site.warnings and all("repaired conservatively" in w for w in site.warnings)
+            continue
         assert len(site.users) > 0 and not site.warnings, path.name

@@ -61,7 +61,11 @@ CASES = {
     "paper": Case("paper", ROOT / "examples" / "paper_site.geojson", (), (120.0, 180.0)),
     "kawasaki": Case("kawasaki", ROOT / "examples" / "kawasaki_site.geojson",
                      ("--alt-min", "30", "--alt-max", "100", "--cell", "10"), (30.0, 100.0)),
+    # the same buildings as exported, with their three self-intersecting footprints left in
+    "kawasaki_raw": Case("kawasaki_raw", ROOT / "examples" / "kawasaki_raw_site.geojson",
+                         ("--config", str(ROOT / "examples" / "kawasaki.toml")), (30.0, 100.0)),
 }
+ROLE_SPELLINGS = {"building": "obstacle", "no-fly": "nofly", "no_fly": "nofly"}
 
 
 def run_gcs(*argv: str) -> tuple[int, str, str]:
@@ -108,12 +112,15 @@ def load_site_shapes(path: Path, manifest_home: dict) -> SiteShapes:
     tf = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
 
     def project(geom):
-        return shapely.transform(shape(geom), lambda xy: np.column_stack(tf.transform(xy[:, 0], xy[:, 1])))
+        g = shapely.transform(shape(geom), lambda xy: np.column_stack(tf.transform(xy[:, 0], xy[:, 1])))
+        # a broken footprint: its convex hull holds every point any reading of its rings encloses
+        return g if g.is_valid else shapely.convex_hull(g)
 
     obstacles, heights, nofly, users = [], [], [], []
     for f in feats:
         props = f.get("properties") or {}
         role = props.get("role", "obstacle" if "building" in props else None)
+        role = ROLE_SPELLINGS.get(role, role)
         if role == "obstacle":
             obstacles.append(project(f["geometry"]))
             heights.append(_height_m(props))
@@ -520,3 +527,21 @@ def test_prism_distance_is_horizontal_below_the_top_and_slanted_above():
     pts = np.array([[13.0, 5.0, 5.0], [13.0, 5.0, 24.0], [5.0, 5.0, 30.0], [40.0, 5.0, 5.0]])
     d, gi = prism_distance_m(pts, site, 15.0)
     assert np.allclose(sorted(d), [3.0, 5.0, 10.0]) and set(gi) == {0}
+
+
+def test_the_site_as_exported_plans_with_one_warning_per_repaired_footprint(tmp_path):
+    """examples/kawasaki_raw_site.geojson keeps bd_demo.json's self-intersecting footprints: gcs plan
+    repairs each with a warning naming it (the written files are checked by every rule above), and
+    --strict refuses the site instead."""
+    site = CASES["kawasaki_raw"]
+    rc, stdout, stderr = run_gcs("plan", "--area", str(site.site), "--out", str(tmp_path / "p"), "--json",
+                                 *site.flags)
+    assert rc == 0, stderr
+    warnings = json.loads(stdout)["warnings"]
+    repaired = sorted(int(re.search(r"feature (\d+) \(obstacle\): invalid polygon", w).group(1))
+                      for w in warnings if "repaired conservatively" in w)
+    feats = json.loads(site.site.read_text(encoding="utf-8"))["features"]
+    invalid = [i for i, f in enumerate(feats) if not shape(f["geometry"]).is_valid]
+    assert repaired and set(repaired) <= set(invalid)
+    rc, _out, err = run_gcs("plan", "--area", str(site.site), "--out", str(tmp_path / "q"), "--strict", *site.flags)
+    assert rc == 2 and "invalid polygon: self-intersection" in err and not (tmp_path / "q").exists()

@@ -126,8 +126,9 @@ def test_osm_buildings_without_role_are_obstacles():
 
 
 def test_building_no_is_not_an_obstacle():
-    data = fc(feat({"building": "no", "height": 5}, poly(BUILDING)))
-    rejects(data, "feature 3:", "has no properties.role")
+    site = parse_site(fc(feat({"building": "no", "height": 5}, poly(BUILDING))), source="site.geojson")
+    assert site.obstacles == ()
+    assert site.warnings == ("site.geojson: 1 feature with no properties.role and no building tag skipped (3)",)
 
 
 def test_multipolygon_obstacle_keeps_its_disjoint_parts():
@@ -251,14 +252,15 @@ def test_rejects_a_second_home():
 def test_rejects_a_self_intersecting_polygon():
     bowtie = [[139.002, 35.002], [139.003, 35.003], [139.003, 35.002], [139.002, 35.003], [139.002, 35.002]]
     msg = rejects(fc(feat({"role": "obstacle", "height_m": 5}, poly(bowtie))),
-                  "feature 3 (obstacle): invalid polygon: self-intersection at [139.0025", "edges do not cross")
+                  "feature 3 (obstacle): invalid polygon: self-intersection at [139.0025", "edges do not cross",
+                  repair=False)
     assert "35.0025" in msg
 
 
 def test_rejects_a_hole_outside_its_shell():
     ring = rect(139.002, 35.002, 139.003, 35.003)
     rejects(fc(feat({"role": "nofly"}, poly(ring, rect(139.004, 35.004, 139.0045, 35.0045)))),
-            "feature 3 (nofly): invalid polygon: hole lies outside shell")
+            "feature 3 (nofly): invalid polygon: hole lies outside shell", repair=False)
 
 
 def test_rejects_an_empty_polygon():
@@ -347,8 +349,9 @@ def test_rejects_an_unknown_role():
     rejects(fc(feat({"role": "tree"}, pt(139.0, 35.0))), "feature 3: unknown role 'tree'", "area, user")
 
 
-def test_rejects_a_feature_without_role():
-    rejects(fc(feat({"name": "x"}, pt(139.0, 35.0))), "feature 3: has no properties.role")
+def test_skips_a_feature_without_role_or_building_tag():
+    site = parse_site(fc(feat({"name": "x"}, pt(139.0, 35.0))), source="site.geojson")
+    assert "1 feature with no properties.role and no building tag skipped (3)" in site.warnings[0]
 
 
 def test_rejects_a_wrong_geometry_for_the_role():
@@ -409,10 +412,10 @@ def test_rejection_exit_code_is_that_of_an_input_error():
     assert err.value.exit_code == 2
 
 
-def test_repair_mends_an_invalid_obstacle_with_a_warning_and_keeps_its_area():
+def test_repair_mends_an_invalid_obstacle_by_default_with_a_warning_and_keeps_its_area():
     bowtie = [[139.002, 35.002], [139.003, 35.003], [139.003, 35.002], [139.002, 35.003], [139.002, 35.002]]
     data = fc(feat({"role": "obstacle", "height_m": 5}, poly(bowtie)))
-    site = parse_site(data, source="site.geojson", repair=True)
+    site = parse_site(data, source="site.geojson")
     fp = site.obstacles[0].footprint
     assert fp.is_valid and fp.geom_type == "MultiPolygon" and len(fp.geoms) == 2
     assert any("feature 3 (obstacle): invalid polygon (self-intersection at [139.0025" in w for w in site.warnings)

@@ -41,6 +41,13 @@ def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
                    help="home (launch) point when the site has no 'home' feature")
 
 
+def add_site_flags(p: argparse.ArgumentParser) -> None:
+    """Flags of how the site file is read (``gcs site``, ``gcs plan``)."""
+    p.add_argument("--strict", action="store_true",
+                   help="refuse invalid obstacle / no-fly footprints instead of repairing them (default: "
+                        "repair conservatively, one warning per feature)")
+
+
 def parse_latlon(text: str) -> tuple[float, float]:
     """``"35.5,139.7"`` → (35.5, 139.7); argparse type for ``--home``."""
     try:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..progress import ProgressBar
-from ._common import PLAN_FLAGS, add_config_flags, config_from_args
+from ._common import PLAN_FLAGS, add_config_flags, add_site_flags, config_from_args
 
 FLAGS = PLAN_FLAGS + (
     ("--tails", "swarm", "tails", int, "number of tails K (T-UAVs) besides the head (default 4)"),
@@ -35,6 +35,7 @@ def add_parser(sub) -> None:
                    help="item layout: ardupilot (item 0 is home, default) or px4")
     p.add_argument("--json", action="store_true", help="print the closing summary as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_site_flags(p)
     add_config_flags(p, FLAGS)
     p.set_defaults(func=run)
 
@@ -71,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     template = load_template(args.template)
     bar = ProgressBar("route", unit="legs", quiet=args.quiet or args.json)
     bar.message("reading the site")
-    site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed)
+    site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed,
+                     repair=not args.strict)
     try:
         site_bytes = Path(args.area).read_bytes()
     except OSError as exc:
@@ -86,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
     files = write_plan_dir(plan, args.out, site_bytes)
     bar.close()
     s = summary(plan, files, args.out, time.perf_counter() - t0)
+    s["warnings"] = list(site.warnings)
     if args.json:
         print(json.dumps(s, indent=2))
     elif not args.quiet:

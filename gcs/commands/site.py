@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ._common import add_config_flags, config_from_args
+from ._common import add_config_flags, add_site_flags, config_from_args
 
 
 def add_parser(sub) -> None:
@@ -14,6 +14,7 @@ def add_parser(sub) -> None:
                                    "no-fly zones, the grid at the configured Δl and the derived radii.")
     p.add_argument("site", metavar="SITE.geojson", help="the site file")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_site_flags(p)
     add_config_flags(p)
     p.set_defaults(func=run)
 
@@ -50,7 +51,8 @@ def run(args: argparse.Namespace) -> int:
     from ..site import load_site
 
     cfg = config_from_args(args)
-    site = load_site(args.site, home=args.home, users=cfg.deploy.users, seed=cfg.seed)
+    site = load_site(args.site, home=args.home, users=cfg.deploy.users, seed=cfg.seed,
+                     repair=not args.strict)
     s = site_summary(site, cfg)
     if args.json:
         print(json.dumps(s, indent=2))
