@@ -28,6 +28,7 @@ from .deploy import Deployment, select_hps
 from .errors import SafetyError, UnreachableError
 from .grid import Grid, build_grid
 from .mission.build import build_mission
+from .mission.timing import synchronise
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
 from .radio import a2a_range_m, swarm_radius_m
@@ -227,6 +228,14 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
     missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
                                    uav=formation.name(u), rtl=rtl)
                      for u, t in enumerate(tracks_for(track, formation)))
+    missions, timing = synchronise(missions, template, autopilot)     # the formation kept in time
+    usable = template.usable_endurance_s
+    if usable is not None and max(timing.flight_s) > usable:
+        u = int(np.argmax(timing.flight_s))
+        raise SafetyError(f"{formation.name(u)}: the flight takes {timing.flight_s[u] / 60:.1f} min once the "
+                          f"formation is kept in time (synchronised start, equal legs), more than the usable "
+                          f"endurance {usable / 60:.1f} min (template {template.name}): use fewer HPs or a "
+                          "shorter dwell")
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
                      route, spots, tuple(paths), sep, missions, rtl_note)
 

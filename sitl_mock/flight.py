@@ -22,7 +22,8 @@ RTL_ALT_M = 15.0
 _NAV = (m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_SPLINE_WAYPOINT, m.MAV_CMD_NAV_LOITER_TIME,
         m.MAV_CMD_NAV_LOITER_UNLIM, m.MAV_CMD_NAV_LOITER_TURNS, m.MAV_CMD_NAV_TAKEOFF,
         m.MAV_CMD_NAV_LAND, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_NAV_LOITER_TO_ALT,
-        m.MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT, m.MAV_CMD_NAV_VTOL_TAKEOFF, m.MAV_CMD_NAV_VTOL_LAND)
+        m.MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT, m.MAV_CMD_NAV_VTOL_TAKEOFF, m.MAV_CMD_NAV_VTOL_LAND,
+        m.MAV_CMD_NAV_DELAY)
 
 
 @dataclass(frozen=True)
@@ -103,6 +104,8 @@ class MissionFlight:
             lat, lon, alt = self.home[0], self.home[1], max(self.pose.alt_m, RTL_ALT_M)
         if it.command in (m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_VTOL_TAKEOFF):
             lat, lon = self.pose.lat, self.pose.lon
+        if it.command == m.MAV_CMD_NAV_DELAY:           # hold where the vehicle is
+            lat, lon, alt = self.pose.lat, self.pose.lon, self.pose.alt_m
         return lat, lon, alt
 
     def _move_to(self, lat: float, lon: float, alt: float, dt: float) -> bool:
@@ -123,8 +126,8 @@ class MissionFlight:
         return dist - step_h <= self.rates.radius_m and abs(du - step_v) <= 0.5
 
     def _hold_s(self, it: Item) -> float:
-        if it.command == m.MAV_CMD_NAV_LOITER_TIME:
-            return max(0.0, float(it.param1))
+        if it.command in (m.MAV_CMD_NAV_LOITER_TIME, m.MAV_CMD_NAV_DELAY):
+            return max(0.0, float(it.param1))      # NAV_DELAY: param1 seconds (time of day not modelled)
         if it.command in (m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_SPLINE_WAYPOINT):
             return max(0.0, float(it.param1))
         if it.command == m.MAV_CMD_NAV_LOITER_TURNS:

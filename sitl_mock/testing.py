@@ -50,3 +50,40 @@ def replace_vehicle(f: Fleet, sysid: int, **changes) -> None:
         if "fail_ack" in changes:
             v.fail.ack_result = changes["fail_ack"]
     f.call(apply)
+
+
+def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 7200.0):
+    """Fly ``missions`` (gcs Missions, head first) together on the mock's kinematics, in simulated time.
+
+    Each vehicle stores its items as the autopilot does (:func:`sitl_mock.storage.store_item`),
+    stands at its mission's home and starts at t = 0.  Returns (times (T,), positions (U, T, 3) as
+    lat, lon in degrees and altitude above home in metres); a landed vehicle stays where it landed.
+    """
+    import numpy as np
+    from .flight import MissionFlight, Pose
+    from .storage import Item, store_item
+
+    flights = []
+    for mission in missions:
+        stored = []
+        for it in mission.items:
+            result, kept = store_item(autopilot, Item(it.seq, it.frame, it.command, it.current, it.autocontinue,
+                                                      it.param1, it.param2, it.param3, it.param4, it.x, it.y,
+                                                      it.z))
+            if kept is None:
+                raise ValueError(f"{autopilot} refuses item {it.seq} ({it.command}): result {result}")
+            stored.append(kept)
+        home = (mission.home.lat_deg, mission.home.lon_deg, 0.0)
+        px4 = autopilot == "px4"
+        flights.append(MissionFlight(stored, home, Pose(home[0], home[1], 0.0), 0 if px4 else 1, px4=px4))
+    times, track = [], []
+    t = 0.0
+    while t <= max_s:
+        times.append(t)
+        track.append([(f.pose.lat, f.pose.lon, f.pose.alt_m) for f in flights])
+        if all(f.done for f in flights):
+            break
+        for f in flights:
+            f.step(dt_s)
+        t += dt_s
+    return np.array(times), np.transpose(np.array(track), (1, 0, 2))

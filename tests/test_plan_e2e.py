@@ -163,6 +163,8 @@ def rebuild_flight(sysid: int, mission, launch_ll: tuple[float, float], site: Si
             pos = np.array([pos[0], pos[1], float(it.z)])
         elif it.command in NAV_MOVES:
             pos = np.array([e, n, float(it.z)])
+        elif it.command == M.MAV_CMD_NAV_DELAY:
+            assert it.frame == M.MAV_FRAME_MISSION and it.param1 >= 0    # holds where it is (timing pass)
         elif it.command == M.MAV_CMD_NAV_LAND:
             assert k == len(items) - 1, f"uav{sysid}: NAV_LAND is not the last item"
             if np.hypot(e - pos[0], n - pos[1]) > 1e-9:
@@ -495,8 +497,10 @@ def test_px4_output_has_no_home_item_and_imports_like_the_ardupilot_one(written,
         assert wp.items[0].command == M.MAV_CMD_NAV_TAKEOFF
         assert [it.to_wire() for it in plan.items] == list(wp.items)
         ardu = written.waypoints[u["sysid"]].flight_items          # the same flight as the ArduPilot plan
-        assert [(i.command, i.frame, i.x, i.y, i.z, i.params) for i in wp.items] == \
-            [(i.command, i.frame, i.x, i.y, i.z, i.params) for i in ardu]
+        # the same flight, but for the start hold, sized on each autopilot's climb rate (gcs/mission/timing.py)
+        same = lambda it: (it.command, it.frame, it.x, it.y, it.z,
+                           (0.0,) + it.params[1:] if it.command == M.MAV_CMD_NAV_DELAY else it.params)
+        assert [same(i) for i in wp.items] == [same(i) for i in ardu]
         px4 = _imported(mavsdk_importers["px4"], out / u["plan_file"])
         assert px4[0][0] == M.MAV_CMD_NAV_TAKEOFF and len(px4) == len(plan.items)
         ap = _imported(mavsdk_importers["ardupilot"], written.out / u["plan_file"])

@@ -103,3 +103,32 @@ def test_download_without_a_px4_home_says_so_and_writes_nothing(tmp_path, capsys
     err = capsys.readouterr().err
     assert "reports no home position (HOME_POSITION)" in err and "not written" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+def _px4_plan_dir(tmp_path, sysids):
+    import json
+    from gcs.mission.waypoints import write_waypoints
+    uavs = []
+    for i, s in enumerate(sysids):
+        mission = sample_mission(3 + i, home=(-35.363261, 149.165230 + 5e-5 * i, 584.0), spacing_deg=1e-4,
+                                 alt_m=20.0, loiter_s=2.0, autopilot="px4")
+        write_waypoints(mission, tmp_path / f"uav{s}.waypoints")
+        uavs.append({"sysid": s, "role": "head" if i == 0 else "tail", "file": f"uav{s}.waypoints"})
+    (tmp_path / "manifest.json").write_text(json.dumps({"format": "gcs-plan/1", "mission": {"autopilot": "px4"},
+                                                        "uavs": uavs}))
+    return tmp_path
+
+
+def test_fly_puts_px4_vehicles_in_auto_mission_arms_them_and_follows_them_to_landing(tmp_path, capsys):
+    d = _px4_plan_dir(tmp_path, [1, 2])
+    with fleet(2, autopilot="px4", speedup=40.0) as f:
+        urls = [a for u in f.urls for a in ("--connect", u)]
+        assert main(["upload", str(d), "--force"] + urls + QUICK) == 0
+        assert main(["fly", str(d), "--timeout-s", "30"] + urls + QUICK) == 0
+        modes = [f.vehicle(s).mode for s in (1, 2)]
+        reached = [f.vehicle(s).reached_log for s in (1, 2)]
+    out = capsys.readouterr().out
+    assert "sysid 1: HP 1 reached" in out and "sysid 2: landed" in out and "sysid 1: landed" in out
+    from sitl_mock import px4
+    assert modes == [px4.AUTO_MISSION] * 2
+    assert reached[0][0] == 0 and reached[0][-1] == len(read_waypoints(d / "uav1.waypoints", autopilot="px4").items) - 1

@@ -21,7 +21,9 @@ from .mission_protocol import ready_vehicle
 #: (sysid, kind, value): kind "reached" (seq), "current" (seq), "landed" (seq of the last item reached)
 FlightEvent = Callable[[int, str, int], None]
 COPTER_AUTO = m.COPTER_MODE_AUTO
-PX4_AUTO_MISSION = (4 << 16) | (4 << 24)
+#: PX4 custom modes: main mode in bits 16–23, sub mode in bits 24–31 (px4_custom_mode.h)
+PX4_MAIN_AUTO, PX4_SUB_MISSION = 4, 4
+PX4_AUTO_MISSION = (PX4_MAIN_AUTO << 16) | (PX4_SUB_MISSION << 24)
 
 
 @dataclass
@@ -64,10 +66,29 @@ def command(link: Link, sysid: int, cmd: int, *params: float, what: str = "") ->
 def start_mission(link: Link, sysid: int) -> None:
     """Switch to AUTO, arm and start the mission from its first item."""
     info = ready_vehicle(link, sysid)
-    auto = PX4_AUTO_MISSION if info.autopilot_name == "px4" else COPTER_AUTO
-    command(link, sysid, m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, auto, what="AUTO mode")
+    if info.autopilot_name == "px4":
+        start_px4_mission(link, sysid)
+        return
+    command(link, sysid, m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_AUTO, what="AUTO mode")
     command(link, sysid, m.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="ARM")
     command(link, sysid, m.MAV_CMD_MISSION_START, 0, 0, what="MISSION_START")
+
+
+def start_px4_mission(link: Link, sysid: int, ready_timeout_s: float | None = None) -> None:
+    """PX4: AUTO.MISSION (DO_SET_MODE param1 = custom-mode flag, param2 = main mode, param3 = sub mode),
+    then arm, which takes off at once; an arming refused while the estimator settles ("heading estimate
+    not stable", the first ~5 s) is retried for up to ``ready_timeout_s`` (default: the boot wait)."""
+    command(link, sysid, m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_MAIN_AUTO,
+            PX4_SUB_MISSION, what="AUTO.MISSION mode")
+    end = time.monotonic() + (link.config.boot_wait_s if ready_timeout_s is None else ready_timeout_s)
+    while True:
+        try:
+            command(link, sysid, m.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="ARM")
+            return
+        except LinkError:
+            if time.monotonic() >= end:
+                raise
+            time.sleep(0.5)
 
 
 def position(link: Link, sysid: int, timeout_s: float = 3.0) -> tuple[float, float, float]:

@@ -1,0 +1,207 @@
+"""Formation kept in time: one pass over the built missions so that every tail reaches each of its
+nav points when the head reaches its own (C3 held in flight, not only between nav points of the plan).
+
+Each mission runs on its own clock, and the UAVs on lower stacked levels reach their cruise altitude
+sooner and start the route early.  The pass therefore
+
+1. **synchronises the start**: every UAV climbs vertically above its launch spot to its level and
+   holds there with ``MAV_CMD_NAV_DELAY`` (param1 = seconds, params 2–4 = −1: no time of day) until
+   one common moment, ``start_margin_s`` after the slowest (highest) UAV is expected there; then all
+   join their slots together.  Holding above the spots rather than in the slots keeps C3 during the
+   climb: the head–tail distance there is at most that at the top of the climb, which the planner
+   checks (a slot-holding tail would wait up to r_ij away from a head still climbing at its spot).  NAV_DELAY is a
+   mission command of both ArduPilot (Copter holds position) and PX4 (navigator's NAV_CMD_DELAY),
+   has no position (MAV_FRAME_MISSION, which PX4 requires) and, unlike NAV_LOITER_TIME, is not
+   taken for an HP by ``gcs fly`` or ``gcs review``;
+2. **equalises every leg**: between consecutive anchors — the top of the climb, the slot, each HP
+   (NAV_LOITER_TIME, in order) and the point above the launch spot before NAV_LAND — each UAV gets a
+   ``MAV_CMD_DO_CHANGE_SPEED`` so that its section takes as long as the slowest UAV's at the
+   template's cruise speed (no UAV ever flies faster than the template says).
+
+Times come from a kinematic model of the autopilot (:data:`RATES`): horizontal legs at the mission
+speed, climbs and descents at the autopilot's default vertical speeds (ArduCopter WPNAV_SPEED_UP
+2.5 m/s, WPNAV_SPEED_DN 1.5 m/s; PX4 MPC_Z_V_AUTO_UP 3 m/s, MPC_Z_V_AUTO_DN 1.5 m/s), a leg taking
+the longer of its horizontal and vertical times; acceleration is neglected (the start margin and the
+equal structure of the missions absorb it).  A vehicle configured with other speeds desynchronises:
+``gcs fly`` watches the head–tail distances in flight.  The return by RTL is not synchronised.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from ..errors import SafetyError
+from .items import Mission, MissionItem
+from .templates import MissionTemplate
+
+C = mavlink2
+EARTH_R_M = 6378137.0
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Vertical speeds (m/s) an autopilot flies a mission with by default."""
+
+    up_m_s: float
+    down_m_s: float
+
+
+RATES = {"ardupilot": Rates(2.5, 1.5), "px4": Rates(3.0, 1.5)}
+_NAV_POS = frozenset((C.MAV_CMD_NAV_WAYPOINT, C.MAV_CMD_NAV_LOITER_TIME, C.MAV_CMD_NAV_TAKEOFF,
+                      C.MAV_CMD_NAV_LAND, C.MAV_CMD_NAV_SPLINE_WAYPOINT))
+
+
+@dataclass(frozen=True)
+class Timing:
+    """What the pass decided: the common start moment (s after each mission starts) and the hold and
+    section speeds of every UAV (head first), and each UAV's modelled flight time (s)."""
+
+    start_s: float
+    holds_s: tuple[float, ...]
+    section_s: tuple[float, ...]
+    speeds_m_s: tuple[tuple[float, ...], ...]
+    flight_s: tuple[float, ...]
+
+
+def _leg(a: MissionItem, b: MissionItem) -> tuple[float, float]:
+    """(horizontal, vertical) metres from nav item a to nav item b (flat earth: metres over kilometres)."""
+    k = math.pi / 180.0 * EARTH_R_M
+    dn = (b.x - a.x) * 1e-7 * k
+    de = (b.y - a.y) * 1e-7 * k * math.cos(math.radians(a.x * 1e-7))
+    return math.hypot(dn, de), b.z - a.z
+
+
+def _leg_s(h: float, dz: float, speed: float, rates: Rates) -> float:
+    return max(h / speed, dz / rates.up_m_s if dz > 0 else -dz / rates.down_m_s)
+
+
+def _hold_s(it: MissionItem) -> float:
+    if it.command in (C.MAV_CMD_NAV_LOITER_TIME, C.MAV_CMD_NAV_DELAY, C.MAV_CMD_NAV_WAYPOINT):
+        return max(0.0, float(it.param1))
+    return 0.0
+
+
+def timeline(items: Sequence[MissionItem], cruise_m_s: float, rates: Rates) -> list[float]:
+    """Modelled time (s after start) at which each item is reached (left, for a hold), per item."""
+    t, speed, prev, out = 0.0, cruise_m_s, None, []
+    for it in items:
+        if it.command == C.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
+            speed = float(it.param2)
+        elif it.command == C.MAV_CMD_NAV_TAKEOFF:
+            t += _leg_s(0.0, it.z, speed, rates)
+            prev = it
+        elif it.command == C.MAV_CMD_NAV_LAND and prev is not None:
+            t += _leg_s(*_leg(prev, it), speed, rates) if (it.x, it.y) != (0, 0) else 0.0
+            t += prev.z / rates.down_m_s
+        elif it.command in _NAV_POS and prev is not None:
+            t += _leg_s(*_leg(prev, it), speed, rates)
+            prev = it
+        t += _hold_s(it)
+        out.append(t)
+    return out
+
+
+def _anchors(items: Sequence[MissionItem]) -> list[int]:
+    """Indices of the anchors: the top of the climb, the first route point, every NAV_LOITER_TIME and the
+    point before NAV_LAND."""
+    take = next((i for i, it in enumerate(items) if it.command == C.MAV_CMD_NAV_TAKEOFF), None)
+    if take is None:
+        return []
+    spot = (items[take].x, items[take].y)
+    first = next((i for i, it in enumerate(items) if i > take and it.command in _NAV_POS
+                  and (it.x, it.y) != spot), None)
+    if first is None:
+        return []
+    top = max(i for i in range(take, first) if items[i].command in _NAV_POS)
+    out = [top, first] + [i for i, it in enumerate(items) if i > first and it.command == C.MAV_CMD_NAV_LOITER_TIME]
+    land = next((i for i, it in enumerate(items) if it.command == C.MAV_CMD_NAV_LAND), None)
+    if land is not None:
+        before = max(i for i in range(land) if items[i].command in _NAV_POS)
+        if before > out[-1]:
+            out.append(before)
+    return out
+
+
+def _section_s(items, lo: int, hi: int, speed: float, rates: Rates) -> float:
+    """Flight time from anchor ``lo`` (after its hold) to arriving at anchor ``hi`` at ``speed``."""
+    nav = [it for it in items[lo:hi + 1] if it.command in _NAV_POS]
+    legs = sum(_leg_s(*_leg(a, b), speed, rates) for a, b in zip(nav, nav[1:]))
+    return legs + sum(_hold_s(it) for it in nav[1:-1])
+
+
+def _speed_for(items, lo: int, hi: int, target_s: float, cruise: float, rates: Rates) -> float:
+    """The horizontal speed (≤ cruise) at which the section takes ``target_s`` (bisection)."""
+    if _section_s(items, lo, hi, cruise, rates) >= target_s - 1e-6:
+        return cruise
+    a, b = 0.05, cruise
+    for _ in range(60):
+        mid = 0.5 * (a + b)
+        if _section_s(items, lo, hi, mid, rates) > target_s:
+            a = mid
+        else:
+            b = mid
+    return b
+
+
+def synchronise(missions: Sequence[Mission], template: MissionTemplate, autopilot: str, *,
+                start_margin_s: float = 5.0) -> tuple[tuple[Mission, ...], Timing]:
+    """The missions (head first) with the synchronised start and per-section speeds (module docstring)."""
+    rates, cruise = RATES[autopilot], template.cruise_speed_m_s
+    flights = [list(m.flight_items) for m in missions]
+    anchors = [_anchors(f) for f in flights]
+    if not anchors[0] or any(len(a) != len(anchors[0]) for a in anchors):
+        raise SafetyError("formation timing: the UAVs' missions do not have the same anchors (first route point, "
+                          f"HPs, return point): {[len(a) for a in anchors]}; cannot keep the formation in time")
+    arrive = [timeline(f, cruise, rates)[a[0]] for f, a in zip(flights, anchors)]
+    start = math.ceil(max(arrive) + start_margin_s)
+    holds = [round(start - t, 1) for t in arrive]
+    n_sec = len(anchors[0]) - 1
+    section = [max(_section_s(f, a[k], a[k + 1], cruise, rates) for f, a in zip(flights, anchors))
+               for k in range(n_sec)]
+    speeds = [[round(_speed_for(f, a[k], a[k + 1], section[k], cruise, rates), 3) for k in range(n_sec)]
+              for f, a in zip(flights, anchors)]
+    out, flight_s = [], []
+    for m, f, a, hold, v in zip(missions, flights, anchors, holds, speeds):
+        body: list[MissionItem] = []
+        pending = None          # the section's speed, set just before its first nav item
+        for i, it in enumerate(f):
+            if pending is not None and it.command in _NAV_POS:
+                body.append(pending)
+                pending = None
+            body.append(it)
+            if i == a[0]:
+                body.append(MissionItem.cmd(C.MAV_CMD_NAV_DELAY, hold, -1.0, -1.0, -1.0))
+            if i in a[:-1]:
+                pending = MissionItem.cmd(C.MAV_CMD_DO_CHANGE_SPEED, _speed_type(f), v[a.index(i)], -1.0, 0.0)
+        flight_s.append(timeline(body, cruise, rates)[-1])
+        new = Mission.assemble(body, autopilot=m.autopilot, home=m.home, cruise_speed_m_s=m.cruise_speed_m_s,
+                               vehicle_type=m.vehicle_type, hover_speed_m_s=m.hover_speed_m_s,
+                               fence=m.fence, rally=m.rally)
+        limit = template.max_items(autopilot)
+        if len(new.items) > limit:
+            raise SafetyError(f"formation timing: a mission has {len(new.items)} items once synchronised, more than "
+                              f"the {limit} {autopilot} holds; use fewer HPs or a coarser --cell")
+        out.append(new)
+    return tuple(out), Timing(float(start), tuple(holds), tuple(section), tuple(tuple(v) for v in speeds),
+                              tuple(flight_s))
+
+
+def unsynchronised(missions: Sequence[Mission], template: MissionTemplate, autopilot: str
+                   ) -> tuple[tuple[Mission, ...], Timing]:
+    """The missions as built, each on its own clock, with their modelled flight times (for comparison)."""
+    rates = RATES[autopilot]
+    flight_s = tuple(timeline(list(m.flight_items), template.cruise_speed_m_s, rates)[-1] for m in missions)
+    return tuple(missions), Timing(0.0, (0.0,) * len(missions), (), (), flight_s)
+
+
+def _speed_type(items: Sequence[MissionItem]) -> float:
+    """DO_CHANGE_SPEED param1 (speed type) of the mission's own speed item (ground speed if none)."""
+    first = next((it for it in items if it.command == C.MAV_CMD_DO_CHANGE_SPEED), None)
+    return float(first.param1) if first is not None else 1.0
+
+
+__all__ = ["RATES", "Rates", "Timing", "synchronise", "timeline", "unsynchronised"]
