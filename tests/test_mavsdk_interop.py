@@ -42,6 +42,7 @@ CALL_TIMEOUT_S = 15.0           # one MAVSDK mission transfer (MAVSDK retries in
 _NAV = ("NAV_TAKEOFF", "NAV_WAYPOINT", "NAV_LOITER_TIME", "NAV_LAND")
 KNOWN_REWRITES = {("NAV_WAYPOINT", "home"), ("NAV_WAYPOINT", "param2"), ("NAV_WAYPOINT", "param1"),
                   ("NAV_LOITER_TIME", "param3"), ("NAV_LAND", "param4"), ("DO_CHANGE_SPEED", "frame"),
+                  ("NAV_DELAY", "frame"),     # the start hold (gcs/mission/timing.py): no position kept
                   *((c, "frame") for c in _NAV)}
 
 
