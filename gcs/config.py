@@ -177,6 +177,46 @@ class SwarmConfig:
     launch_spots_m: tuple | None = _points(2, "launch spots as [east, north] from home, head first (m)")
 
 
+def _check_boundary(where: str, value: Any) -> str | float:
+    """``"area"``, ``"none"`` or a distance in metres >= 0 (a number, or a string holding one)."""
+    if isinstance(value, str) and value.strip().lower() in ("area", "none"):
+        return value.strip().lower()
+    try:
+        metres = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        metres = math.nan
+    if not (math.isfinite(metres) and 0.0 <= metres <= 100000.0):
+        raise ConfigError(f"{where} = {value!r}: expected area, none, or metres in [0, 100000] "
+                          "(the area grown by that distance)")
+    return metres
+
+
+def _check_path(where: str, value: Any) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise ConfigError(f"{where} = {value!r}: expected a file path")
+    return value
+
+
+def _custom(default: Any, check, doc: str) -> Any:
+    return field(default=default, metadata={"lo": None, "hi": None, "choices": None, "optional": True,
+                                            "lo_open": False, "doc": doc, "check": check})
+
+
+@dataclass(frozen=True)
+class SiteConfig:
+    """The world around the site: flight boundary and terrain (gcs/boundary.py, gcs/terrain.py)."""
+
+    boundary: Any = _custom("none", _check_boundary,
+                            "flight boundary: none (default: obstacles and no-fly zones only), area (every "
+                            "UAV inside the area), or M metres (inside the area grown by M); the launch zone "
+                            "around home is always allowed")
+    dem: str | None = _custom(None, _check_path, "ground elevation GeoTIFF (metres AMSL, any CRS; path relative "
+                                                 "to the working directory)")
+    alt_frame: str = _spec("relative", choices=("relative", "terrain"),
+                           doc="mission altitude frame: relative (to each UAV's launch spot, frame 3) or "
+                               "terrain (MAV_FRAME_GLOBAL_TERRAIN_ALT, above the ground below)")
+
+
 @dataclass(frozen=True)
 class LinkConfig:
     """MAVLink link and mission transfer (gcs upload / download / fly; gcs/link/)."""
@@ -204,11 +244,12 @@ class PlanConfig:
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
+    site: SiteConfig = field(default_factory=SiteConfig)
 
 
 _SECTION_CLASSES: dict[str, type] = {
     "grid": GridConfig, "radio": RadioConfig, "deploy": DeployConfig, "trajectory": TrajectoryConfig,
-    "swarm": SwarmConfig, "link": LinkConfig,
+    "swarm": SwarmConfig, "link": LinkConfig, "site": SiteConfig,
 }
 
 

@@ -137,8 +137,10 @@ def _layers(grid_cfg: GridConfig, cell_m: float) -> np.ndarray:
     return grid_cfg.alt_min_m + np.arange(nz) * cell_m
 
 
-def _extent(site, grid_cfg: GridConfig, extra_margin_m: float) -> tuple[float, float, float, float]:
-    """(x0, y0, L_x, L_y): south-west corner and size (m) of the area's bbox plus the margins."""
+def _extent(site, grid_cfg: GridConfig, extra_margin_m: float,
+            cover=None) -> tuple[float, float, float, float]:
+    """(x0, y0, L_x, L_y): south-west corner and size (m) of the bbox of the area (and of ``cover``, the
+    launch zone) plus the margins."""
     area = site.area
     if area is None or area.is_empty:
         raise SiteError(f"{site.source}: the area is empty; give one 'area' Polygon with a non-zero extent")
@@ -146,6 +148,9 @@ def _extent(site, grid_cfg: GridConfig, extra_margin_m: float) -> tuple[float, f
         raise ConfigError(f"extra_margin_m = {extra_margin_m!r}: a grid margin must be a finite value >= 0 m")
     pad = grid_cfg.margin_m + extra_margin_m
     minx, miny, maxx, maxy = area.bounds
+    if cover is not None and not cover.is_empty:
+        cx0, cy0, cx1, cy1 = cover.bounds
+        minx, miny, maxx, maxy = min(minx, cx0), min(miny, cy0), max(maxx, cx1), max(maxy, cy1)
     return minx - pad, miny - pad, maxx - minx + 2 * pad, maxy - miny + 2 * pad
 
 
@@ -158,9 +163,10 @@ def estimate_grid_bytes(nx: int, ny: int, nz: int) -> int:
     return nx * ny * nz * (1 + PLANNER_BYTES_PER_CUBE) + nx * ny * 8
 
 
-def grid_dimensions(site, grid_cfg: GridConfig, *, extra_margin_m: float = 0.0) -> tuple[int, int, int]:
+def grid_dimensions(site, grid_cfg: GridConfig, *, extra_margin_m: float = 0.0,
+                    cover=None) -> tuple[int, int, int]:
     """(N_x, N_y, N_z) of the grid :func:`build_grid` would build, eq. (1); allocates nothing."""
-    _, _, lx, ly = _extent(site, grid_cfg, extra_margin_m)
+    _, _, lx, ly = _extent(site, grid_cfg, extra_margin_m, cover)
     c = grid_cfg.cell_m
     return _count(lx, c), _count(ly, c), len(_layers(grid_cfg, c))
 
@@ -265,20 +271,37 @@ def _raise_ceiling(top: np.ndarray, shapes: np.ndarray, values: np.ndarray,
         np.maximum.at(top, (i[hit], j[hit]), values[g[hit]])
 
 
-def build_grid(site, grid_cfg: GridConfig, *, extra_margin_m: float = 0.0) -> Grid:
+def _close_outside(top: np.ndarray, inside, x0: float, y0: float, cell_m: float) -> None:
+    """top[i, j] = +inf for every cell whose square does not lie wholly inside ``inside``, in place."""
+    nx, ny = top.shape
+    shapely.prepare(inside)
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    ii, jj = ii.ravel(), jj.ravel()
+    for start in range(0, len(ii), _CHUNK):
+        i, j = ii[start:start + _CHUNK], jj[start:start + _CHUNK]
+        xa, ya = x0 + i * cell_m, y0 + j * cell_m
+        out = ~shapely.covers(inside, shapely.box(xa, ya, xa + cell_m, ya + cell_m))
+        top[i[out], j[out]] = np.inf
+
+
+def build_grid(site, grid_cfg: GridConfig, *, extra_margin_m: float = 0.0, cover=None, inside=None) -> Grid:
     """Voxelise ``site`` into a :class:`Grid`, eq. (1)-(2) (layout and blocking rule: module docstring).
 
+    ``cover`` (a shape, local metres) is spanned by the grid too (the launch zone);
+    cells not wholly ``inside`` a given shape (the flight boundary) are closed like a no-fly zone.
     Raises :class:`GridTooLargeError` (before allocating) when the estimate
     exceeds ``grid_cfg.max_memory_mb``, naming a Δl that would fit.
     """
     cell = grid_cfg.cell_m
-    x0, y0, lx, ly = _extent(site, grid_cfg, extra_margin_m)
+    x0, y0, lx, ly = _extent(site, grid_cfg, extra_margin_m, cover)
     z = _layers(grid_cfg, cell)
     shape = (_count(lx, cell), _count(ly, cell), len(z))
     _check_memory(shape, lx, ly, grid_cfg)
     top = np.full(shape[:2], -np.inf)
     shapes, values = _volumes(site, grid_cfg.clearance_m)
     _raise_ceiling(top, shapes, values, x0, y0, cell)
+    if inside is not None:
+        _close_outside(top, inside, x0, y0, cell)
     blocked = top[:, :, None] > (z - cell / 2)[None, None, :]
     for a in (z, top, blocked):
         a.setflags(write=False)

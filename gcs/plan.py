@@ -23,6 +23,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point
 
+from .boundary import check_inside, flight_boundary, launch_reach_m, launch_zone, outside_share
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
 from .errors import SafetyError, UnreachableError
@@ -61,6 +62,8 @@ class SwarmPlan:
     separation_m: float          # least distance between any two UAVs' paths
     missions: tuple[Mission, ...]
     return_note: str = ""        # how the way home was chosen when the template asks for RTL
+    boundary_m: object = None    # flight boundary (shapely, local m) or None (--boundary none)
+    notes: tuple[str, ...] = ()  # warnings about the plan (e.g. share of the flight outside the area)
 
     @property
     def hp_order(self) -> tuple[int, ...]:
@@ -85,13 +88,25 @@ def planning_site(site: Site, formation: Formation, cell_m: float) -> Site:
     return dataclasses.replace(site, obstacles=obstacles, nofly=nofly)
 
 
-def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, single_alt_m: float | None = None) -> Grid:
+def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
+                   single_alt_m: float | None = None) -> Grid:
     lo, hi = head_alt_range_m(formation, cfg.grid)
     if single_alt_m is not None:
         lo = hi = single_alt_m
     gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
-    return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg,
-                      extra_margin_m=formation_radius_m(formation))
+    zone, fence = limits
+    r = formation_radius_m(formation)
+    # the head keeps the formation radius inside the boundary, so every tail stays inside it
+    inside = None if fence is None else (shapely.buffer(fence, -r, quad_segs=16) if r > 0 else fence)
+    return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
+                      cover=zone, inside=inside)
+
+
+def _limits(site: Site, cfg: PlanConfig, formation: Formation):
+    """(launch zone, flight boundary or None), local metres (gcs/boundary.py)."""
+    reach = launch_reach_m(formation, cfg.swarm) + formation_radius_m(formation) + cfg.grid.cell_m * math.sqrt(2)
+    zone = launch_zone(site.area, reach)
+    return zone, flight_boundary(site.area, cfg.site.boundary, zone)
 
 
 def _reachable(grid: Grid, home: tuple[int, int, int]) -> Grid:
@@ -115,22 +130,26 @@ def _home_cell(grid: Grid, k: int) -> tuple[int, int, int]:
 
 
 def _spot_ok(site: Site, world: Grid, formation: Formation, track: np.ndarray,
-             clearance_m: float) -> Callable[[np.ndarray], bool]:
+             clearance_m: float) -> Callable[[np.ndarray], str | None]:
     """Launch spots must stand clear of every obstacle (by the clearance) and outside no-fly zones,
-    and each UAV's level transit between its spot and its slot must be clear too."""
-    shapes = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
-    tree = shapely.STRtree(shapes) if shapes else None
+    and each UAV's level transit between its spot and its slot must be clear too; returns why not."""
+    named = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
+            [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
+    tree = shapely.STRtree([g for g, _ in named]) if named else None
     tracks = tracks_for(track, formation)
 
-    def accept(spots: np.ndarray) -> bool:
+    def accept(spots: np.ndarray) -> str | None:
         pts = shapely.points(np.asarray(spots, dtype=float))
-        if tree is not None and len(tree.query(pts, predicate="dwithin", distance=clearance_m)[0]):
-            return False
-        for (e, n), t in zip(np.asarray(spots, dtype=float), tracks):
-            if not (segment_is_clear(world, (e, n, t[0, 2]), t[0]) and
-                    segment_is_clear(world, t[-1], (e, n, t[-1, 2]))):
-                return False
-        return True
+        if tree is not None:
+            hit_u, hit_g = tree.query(pts, predicate="dwithin", distance=clearance_m)
+            if len(hit_u):
+                return (f"the launch spot of {formation.name(int(hit_u[0]))} stands within {clearance_m:g} m "
+                        f"of {named[int(hit_g[0])][1]}")
+        for u, ((e, n), t) in enumerate(zip(np.asarray(spots, dtype=float), tracks)):
+            for p, q, what in (((e, n, t[0, 2]), t[0], "out to its slot"), (t[-1], (e, n, t[-1, 2]), "back")):
+                if not segment_is_clear(world, p, q):
+                    return f"the transit of {formation.name(u)} {what} {_blocker(site, p, q, clearance_m)}"
+        return None
     return accept
 
 
@@ -182,7 +201,7 @@ def _blocker(site: Site, p, q, clearance_m: float) -> str:
              for o in site.obstacles if o.height_m + clearance_m > low]
     near = [(d, w) for d, w in near if d < clearance_m]
     if not near:
-        return "leaves the grid or the altitude band"
+        return "leaves the grid, the flight boundary or the altitude band"
     d, what = min(near)
     return f"comes {d:.1f} m from {what}, inside the {clearance_m:g} m clearance"
 
@@ -191,9 +210,11 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
+    limits = _limits(site, cfg, formation)
     # the head may fly anywhere on its grid (bbox + R), a tail R farther out: the true grid spans both
-    world = build_grid(site, cfg.grid, extra_margin_m=2 * formation_radius_m(formation) + cfg.grid.cell_m)
-    planning = _planning_grid(site, cfg, formation)
+    world = build_grid(site, cfg.grid, extra_margin_m=2 * formation_radius_m(formation) + cfg.grid.cell_m,
+                       cover=limits[0], inside=limits[1])
+    planning = _planning_grid(site, cfg, formation, limits)
     k0 = planning.layer_of(cfg.radio.altitude_m)
     hover_alt = float(planning.z_m[k0])
     coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
@@ -210,7 +231,7 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         if np.ptp(track[:, 2]) == 0:
             raise
         # a head track that changes level can bring two stacked paths together: fly one level
-        planning = _planning_grid(site, cfg, formation, single_alt_m=hover_alt)
+        planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
         home = _home_cell(planning, 0)
         dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
         route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
@@ -223,12 +244,23 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         if rtl:
             paths, sep = rtl_paths, check_separation(rtl_paths, formation)
     verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
+    check_inside(paths, limits[1], [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
+    notes = _boundary_notes(site, paths, limits[1])
     check_endurance(formation, paths, template, dep.n_hps)
     missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
                                    uav=formation.name(u), rtl=rtl)
                      for u, t in enumerate(tracks_for(track, formation)))
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
-                     route, spots, tuple(paths), sep, missions, rtl_note)
+                     route, spots, tuple(paths), sep, missions, rtl_note, limits[1], notes)
+
+
+def _boundary_notes(site: Site, paths, fence) -> tuple[str, ...]:
+    """With no flight boundary, a warning when more than 1 % of the flights lies outside the area."""
+    share = outside_share(paths, site.area)
+    if fence is not None or share <= 0.01:
+        return ()
+    return (f"{100 * share:.0f} % of the flown distance lies outside the area (--boundary none); "
+            "--boundary area keeps every UAV inside it",)
 
 
 def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, track: np.ndarray,
@@ -262,9 +294,9 @@ def _flights(site, cfg, formation, track, accept):
     else:
         bearing = None
     spots = launch_spots(formation, cfg.swarm, bearing_deg=bearing, head_track=track)
-    if not accept(spots):
-        raise SafetyError("launch spots: a spot stands within the clearance of an obstacle or in a no-fly zone; "
-                          "give swarm.launch_spots_m or swarm.launch_bearing_deg")
+    why = accept(spots)
+    if why:
+        raise SafetyError(f"launch spots: {why}; give other swarm.launch_spots_m or swarm.launch_bearing_deg")
     _check_a2a_at_launch(formation, spots, track)
     paths = swarm_paths(track, formation, spots)
     sep = check_separation(paths, formation)

@@ -249,21 +249,25 @@ def launch_spots(formation: Formation, swarm_cfg: SwarmConfig, *, bearing_deg: f
 
 def best_launch_bearing_deg(formation: Formation, swarm_cfg: SwarmConfig, head_track: np.ndarray,
                             candidates_deg: Sequence[float] = tuple(range(180, 540, 15)),
-                            accept: Callable[[np.ndarray], bool] | None = None) -> float:
+                            accept: Callable[[np.ndarray], str | None] | None = None) -> float:
     """Row bearing (deg from north) whose climb columns keep farthest from the lower UAVs' tracks.
 
     Score of a bearing: the least 3D distance between the column of any UAV
     and the cruise track of any UAV on a lower level (the only pairs the row
     order does not settle by itself); the first best candidate wins.
-    ``accept(spots)`` may veto rows (e.g. spots inside a building).
+    ``accept(spots)`` may veto rows (e.g. spots inside a building): it returns why, or None to accept;
+    when every bearing is vetoed the error names the commonest reasons.
     """
     tracks = tracks_for(head_track, formation)
     up = formation.offsets_m[:, 2]
     pairs = [(i, j) for i in range(formation.size) for j in range(formation.size) if up[j] > up[i]]
     best, best_score = None, -np.inf
+    refusals: dict[str, list[float]] = {}
     for b in candidates_deg:
         spots = _row(formation, swarm_cfg, float(b) % 360.0)
-        if accept is not None and not accept(spots):
+        why = accept(spots) if accept is not None else None
+        if why:
+            refusals.setdefault(why, []).append(float(b) % 360.0)
             continue
         score = np.inf
         for i, j in pairs:
@@ -272,7 +276,10 @@ def best_launch_bearing_deg(formation: Formation, swarm_cfg: SwarmConfig, head_t
         if score > best_score + _TOL_M:
             best, best_score = float(b) % 360.0, score
     if best is None:
-        raise SafetyError("launch row: every candidate bearing was refused (launch spots blocked): "
+        common = sorted(refusals.items(), key=lambda kv: (-len(kv[1]), kv[1][0]))[:3]
+        causes = "; ".join(f"{len(bs)} bearing{'s' if len(bs) > 1 else ''} (e.g. {bs[0]:g}°): {why}"
+                           for why, bs in common)
+        raise SafetyError(f"launch row: every candidate bearing was refused — {causes}: "
                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
     return best
 

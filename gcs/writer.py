@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import shapely
+from shapely.geometry import mapping
 
 from . import __version__
 from .mission.items import mavlink2
@@ -76,9 +77,28 @@ def manifest(plan) -> dict:
                     "return": "rtl" if plan.missions[0].items[-1].command == RTL else "planned",
                     "return_note": plan.return_note},
         "radio": dataclasses.asdict(cfg.radio),
+        "boundary": boundary(plan),
         "seed": cfg.seed,
         "uavs": uavs,
     }
+
+
+def boundary(plan) -> dict:
+    """The flight boundary (``--boundary``) as a GeoJSON geometry in lon/lat (null with ``none``): the
+    autopilot's geofence follows it."""
+    mode = plan.config.site.boundary
+    geom = None
+    if plan.boundary_m is not None:
+        geom = mapping(shapely.orient_polygons(plan.site.frame.geometry_to_geodetic(plan.boundary_m)))
+        geom = json.loads(json.dumps(geom))                 # tuples → lists
+        geom["coordinates"] = _round_coords(geom["coordinates"])
+    return {"mode": mode if isinstance(mode, str) else float(mode), "polygon": geom}
+
+
+def _round_coords(c):
+    if isinstance(c[0], (int, float)):
+        return [round(float(v), 8) for v in c]
+    return [_round_coords(v) for v in c]
 
 
 def plan_geojson(plan) -> dict:

@@ -250,10 +250,12 @@ def test_row_under_the_route_is_refused_and_auto_bearing_avoids_it():
 
 def test_best_bearing_honours_the_accept_veto():
     cfg, f, track = _line_case()
-    only_east = swarm.best_launch_bearing_deg(f, cfg, track, accept=lambda s: bool((s[:, 0] > 1).all()))
+    only_east = swarm.best_launch_bearing_deg(f, cfg, track,
+                                              accept=lambda s: None if (s[:, 0] > 1).all() else "west")
     assert 0.0 < only_east < 180.0
-    with pytest.raises(SafetyError, match=r"every candidate bearing was refused"):
-        swarm.best_launch_bearing_deg(f, cfg, track, accept=lambda s: False)
+    with pytest.raises(SafetyError, match=r"every candidate bearing was refused — 24 bearings \(e.g. 180°\): "
+                                          r"blocked"):
+        swarm.best_launch_bearing_deg(f, cfg, track, accept=lambda s: "blocked")
 
 
 def test_launch_spot_settings_are_checked():

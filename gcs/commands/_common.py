@@ -28,7 +28,7 @@ PLAN_FLAGS: tuple[tuple[str, str | None, str, type, str], ...] = (
 
 
 _METAVARS = {"seed": "S", "threshold": "F", "hps": "N", "max_hps": "N", "users": "N", "tails": "K",
-             "episodes": "E"}
+             "episodes": "E", "boundary": "area|M|none", "dem": "FILE.tif", "alt_frame": "relative|terrain"}
 
 
 def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:

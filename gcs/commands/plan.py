@@ -20,6 +20,10 @@ FLAGS = PLAN_FLAGS + (
     ("--episodes", "trajectory", "episodes", int, "Q-learning episode budget per leg (default 40)"),
     ("--fallback", "trajectory", "fallback", str, "none (default) or exact: use the exact path for a leg "
                                                  "Q-learning did not learn"),
+    ("--boundary", "site", "boundary", str, "flight boundary of every leg of every UAV: none (default: only "
+                                            "obstacles and no-fly zones; a warning gives the share flown outside "
+                                            "the area), area, or M = the area grown by M metres; the launch zone "
+                                            "around home is always allowed"),
 )
 
 
@@ -88,7 +92,10 @@ def run(args: argparse.Namespace) -> int:
     files = write_plan_dir(plan, args.out, site_bytes)
     bar.close()
     s = summary(plan, files, args.out, time.perf_counter() - t0)
-    s["warnings"] = list(site.warnings)
+    s["warnings"] = list(site.warnings) + list(plan.notes)
+    if not args.quiet and not args.json:
+        for w in plan.notes:
+            print(f"warning: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(s, indent=2))
     elif not args.quiet:
