@@ -51,6 +51,14 @@ class SafetyError(PlanningError):
     """A mission would violate a flight-safety rule (obstacle, no-fly, band, separation)."""
 
 
+class EnduranceError(SafetyError):
+    """A flight is longer than the usable endurance; ``excess_s`` says by how much (the sortie split reads it)."""
+
+    def __init__(self, message: str, excess_s: float = 0.0) -> None:
+        super().__init__(message)
+        self.excess_s = float(excess_s)
+
+
 class MissionFormatError(InputError):
     """A mission file (.waypoints, .plan, manifest) is malformed."""
 

@@ -25,25 +25,44 @@ from shapely.geometry import Point
 
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
-from .errors import SafetyError, UnreachableError
+from .errors import EnduranceError, PlanningError, SafetyError, UnreachableError
 from .grid import Grid, build_grid
 from .mission.build import build_mission
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
 from .radio import a2a_range_m, swarm_radius_m
 from .route import Route, plan_route
+from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, launch_spots, swarm_paths, tracks_for)
-from .trajectory.search import distances_from
+from .trajectory.search import cube_graph, distances_from, pairwise_costs
 from .trajectory.smooth import segment_is_clear
 
 Progress = Callable[[str, int, int], None]
+_SPLIT_ATTEMPTS = 4     # re-splits with a tighter budget when a flown sortie runs over its model
+
+
+@dataclass(frozen=True)
+class Sortie:
+    """One closed flight of the whole swarm from the launch row: its HPs, route, flights and missions."""
+
+    hps: tuple[int, ...]         # deployment indices of its HPs, in visiting order
+    route: Route
+    paths_m: tuple[np.ndarray, ...]   # whole flight of every UAV (spot → … → spot), head first
+    separation_m: float          # least distance between any two UAVs' paths in this sortie
+    missions: tuple[Mission, ...]
+    return_note: str = ""        # how the way home was chosen when the template asks for RTL
 
 
 @dataclass(frozen=True)
 class SwarmPlan:
-    """Everything ``gcs plan`` decided, from the grids to the missions (head first)."""
+    """Everything ``gcs plan`` decided, from the grids to the missions (head first).
+
+    ``sorties`` holds one :class:`Sortie` when every HP fits one flight, else the
+    split of :mod:`gcs.sorties` (``split`` says how it was found).  ``route``,
+    ``paths_m``, ``missions`` and ``return_note`` are those of the only sortie.
+    """
 
     site: Site
     config: PlanConfig
@@ -55,17 +74,40 @@ class SwarmPlan:
     deployment: Deployment
     radius_m: float              # r_s at the coverage altitude
     coverage_alt_m: float        # the highest altitude a UAV hovers at (smallest radius, eq. 13)
-    route: Route
-    spots_m: np.ndarray          # (K+1, 2) launch spots, east/north m from home
-    paths_m: tuple[np.ndarray, ...]   # whole flight of every UAV (spot → … → spot)
-    separation_m: float          # least distance between any two UAVs' paths
-    missions: tuple[Mission, ...]
-    return_note: str = ""        # how the way home was chosen when the template asks for RTL
+    spots_m: np.ndarray          # (K+1, 2) launch spots, east/north m from home (one row for every sortie)
+    sorties: tuple[Sortie, ...]
+    split: SortieSplit | None = None   # the sortie split when more than one flight is needed
+
+    def _only(self, what: str) -> Sortie:
+        if len(self.sorties) != 1:
+            raise PlanningError(f"plan.{what}: the plan has {len(self.sorties)} sorties; use plan.sorties[k].{what}")
+        return self.sorties[0]
+
+    @property
+    def route(self) -> Route:
+        return self._only("route").route
+
+    @property
+    def paths_m(self) -> tuple[np.ndarray, ...]:
+        return self._only("paths_m").paths_m
+
+    @property
+    def missions(self) -> tuple[Mission, ...]:
+        return self._only("missions").missions
+
+    @property
+    def return_note(self) -> str:
+        return self._only("return_note").return_note
+
+    @property
+    def separation_m(self) -> float:
+        """Least distance between two UAVs' paths within any one sortie (m)."""
+        return min(s.separation_m for s in self.sorties)
 
     @property
     def hp_order(self) -> tuple[int, ...]:
-        """Deployment indices of the HPs in visiting order."""
-        return tuple(v - 1 for v in self.route.order[1:])
+        """Deployment indices of the HPs in visiting order (sortie after sortie)."""
+        return tuple(i for s in self.sorties for i in s.hps)
 
 
 def planning_site(site: Site, formation: Formation, cell_m: float) -> Site:
@@ -166,11 +208,11 @@ def check_endurance(formation: Formation, paths, template: MissionTemplate, n_hp
     times = [flight_time_s(p, template, n_hps) for p in paths]
     u = int(np.argmax(times))
     if times[u] > usable:
-        raise SafetyError(f"{formation.name(u)}: the flight takes {times[u] / 60:.1f} min, more than the usable "
+        raise EnduranceError(f"{formation.name(u)}: the flight takes {times[u] / 60:.1f} min, more than the usable "
                           f"endurance {usable / 60:.1f} min (template {template.name}: {template.endurance_s:g} s "
                           f"less {100 * template.reserve_fraction:g} % reserve): use fewer HPs (a larger --radius "
                           "or a lower --threshold), a finer --cell, a shorter dwell, or a template with the "
-                          "airframe's real endurance")
+                          "airframe's real endurance", times[u] - usable)
 
 
 def _blocker(site: Site, p, q, clearance_m: float) -> str:
@@ -187,6 +229,69 @@ def _blocker(site: Site, p, q, clearance_m: float) -> str:
     return f"comes {d:.1f} m from {what}, inside the {clearance_m:g} m clearance"
 
 
+class _LevelSafetyError(SafetyError):
+    """Launch row, C3 at launch or separation refused; ``changes_level``: a head track changed level."""
+
+    changes_level = False
+
+
+def _overhead_s(formation: Formation, cfg: PlanConfig, planning: Grid, home, template: MissionTemplate) -> float:
+    """Upper bound (s) of what a sortie flies besides the head's track: every UAV's climb to its level,
+    level transit from its launch spot to its slot and back, descent (the sortie model's overhead)."""
+    spots = launch_spots(formation, cfg.swarm, bearing_deg=0.0)
+    h0 = np.asarray(planning.centre(*home)[:2], dtype=float)
+    levels = float(planning.z_m.max()) + formation.offsets_m[:, 2]
+    far = np.linalg.norm(spots, axis=1) + float(np.hypot(*h0)) + np.hypot(*formation.offsets_m[:, :2].T)
+    return float(np.max(2.0 * levels + 2.0 * far)) / template.cruise_speed_m_s
+
+
+def _leg_estimates_m(steps: np.ndarray, nodes: np.ndarray, cell_m: float) -> np.ndarray:
+    """Flown length (m) of every leg as the sortie model sees it: the straight line between the two
+    cubes, stretched by the grid's detour around obstacles (exact 6-connected steps / Manhattan steps).
+
+    The smoothed legs fly close to the straight line in the open (measured within 1-13 % on the
+    6 km site), which the 6-connected cost itself overstates by up to √2 (issue 13)."""
+    delta = np.abs(nodes[:, None, :] - nodes[None, :, :]).astype(float)
+    manhattan = delta.sum(axis=2)
+    straight = np.linalg.norm(delta, axis=2) * cell_m
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(manhattan > 0, straight * steps / manhattan, 0.0)
+
+
+def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, home, radius, hover_alt, tick):
+    """HPs on ``planning``, then one sortie, or the sortie split when one flight exceeds the endurance."""
+    dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
+    nodes = np.vstack([np.asarray(home, dtype=np.int64).reshape(1, 3), dep.cells])
+    labels = ("home",) + tuple(f"HP {i}" for i in range(1, dep.n_hps + 1))
+    graph = cube_graph(planning, 6)
+
+    def fly(groups):
+        routes = []
+        for g in groups:
+            idx = [v - 1 for v in g]
+            routes.append(plan_route(planning, home, dep.cells[idx], cfg.trajectory, cfg.seed, progress=tick,
+                                     labels=("home",) + tuple(labels[v] for v in g), graph=graph))
+        return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes)
+
+    try:
+        return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
+    except EnduranceError:
+        if template.usable_endurance_s is None or dep.n_hps < 2:
+            raise
+    cost_m = _leg_estimates_m(pairwise_costs(graph, nodes, labels=list(labels)), nodes, planning.cell_m)
+    model = SortieModel(template.cruise_speed_m_s, template.dwell_s,
+                        _overhead_s(formation, cfg, planning, home, template), template.usable_endurance_s)
+    for _attempt in range(_SPLIT_ATTEMPTS):
+        split = split_sorties(cost_m, model, labels=list(labels))
+        try:
+            return dep, split, fly(split.groups)
+        except EnduranceError as exc:
+            last = exc
+            # the flown sortie ran longer than modelled (a learnt leg longer than the exact one): tighten
+            model = dataclasses.replace(model, budget_s=model.budget_s - max(exc.excess_s, 1.0))
+    raise last
+
+
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
@@ -199,36 +304,66 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
     coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
     radius = swarm_radius_m(coverage_alt, cfg.radio)
     home = _home_cell(planning, k0)
-    dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
     tick = (lambda d, t: progress("route", d, t)) if progress else None
-    route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
-    track = route.polyline_m
     try:
-        paths, spots, sep = _flights(site, cfg, formation, track,
-                                     _spot_ok(site, world, formation, track, cfg.grid.clearance_m))
-    except SafetyError:
-        if np.ptp(track[:, 2]) == 0:
-            raise
+        dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
+                                                       home, radius, hover_alt, tick)
+    except _LevelSafetyError as exc:
+        if not exc.changes_level:
+            raise SafetyError(str(exc)) from None
         # a head track that changes level can bring two stacked paths together: fly one level
         planning = _planning_grid(site, cfg, formation, single_alt_m=hover_alt)
         home = _home_cell(planning, 0)
-        dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
-        route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
-        track = route.polyline_m
-        paths, spots, sep = _flights(site, cfg, formation, track,
-                                     _spot_ok(site, world, formation, track, cfg.grid.clearance_m))
-    rtl, rtl_note = False, ""
-    if template.return_mode == "rtl":
-        rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, track, route.hp_vertex, spots)
-        if rtl:
-            paths, sep = rtl_paths, check_separation(rtl_paths, formation)
-    verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
-    check_endurance(formation, paths, template, dep.n_hps)
-    missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
-                                   uav=formation.name(u), rtl=rtl)
-                     for u, t in enumerate(tracks_for(track, formation)))
+        dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
+                                                       home, radius, hover_alt, tick)
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
-                     route, spots, tuple(paths), sep, missions, rtl_note)
+                     spots, sorties, split)
+
+
+def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes):
+    """One launch row for every sortie, then each sortie's flights checked and turned into missions."""
+    try:
+        return _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes)
+    except _LevelSafetyError as exc:
+        exc.changes_level = any(np.ptp(r.polyline_m[:, 2]) > 0 for r in routes)
+        raise
+
+
+def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes):
+    whole = np.vstack([routes[0].polyline_m] + [r.polyline_m[1:] for r in routes[1:]])   # every tour starts and
+    accept = _spot_ok(site, world, formation, whole, cfg.grid.clearance_m)               # ends at the home cube
+    try:
+        spots = _launch_row(cfg, formation, whole, accept)
+    except SafetyError as exc:
+        raise _LevelSafetyError(str(exc)) from None
+    sorties = []
+    for k, (group, route) in enumerate(zip(groups, routes)):
+        where = f"sortie {k + 1} of {len(routes)}: " if len(routes) > 1 else ""
+        track = route.polyline_m
+        try:
+            _check_a2a_at_launch(formation, spots, track)
+            paths = swarm_paths(track, formation, spots)
+            sep = check_separation(paths, formation)
+        except SafetyError as exc:
+            raise _LevelSafetyError(where + str(exc)) from None
+        try:
+            rtl, rtl_note = False, ""
+            if template.return_mode == "rtl":
+                rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, track, route.hp_vertex, spots)
+                if rtl:
+                    paths, sep = rtl_paths, check_separation(rtl_paths, formation)
+            verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
+            check_endurance(formation, paths, template, len(group))
+            missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
+                                           uav=formation.name(u), rtl=rtl)
+                             for u, t in enumerate(tracks_for(track, formation)))
+        except EnduranceError as exc:
+            raise EnduranceError(where + str(exc), exc.excess_s) from None
+        except SafetyError as exc:
+            raise SafetyError(where + str(exc)) from None
+        hps = tuple(group[v - 1] - 1 for v in route.order[1:])
+        sorties.append(Sortie(hps, route, tuple(paths), sep, missions, rtl_note))
+    return spots, tuple(sorties)
 
 
 def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, track: np.ndarray,
@@ -256,7 +391,7 @@ def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tr
     return True, "RTL after the last HP: every straight line home is clear at the UAV's own level", paths
 
 
-def _flights(site, cfg, formation, track, accept):
+def _launch_row(cfg, formation, track, accept) -> np.ndarray:
     if cfg.swarm.launch_spots_m is None and cfg.swarm.launch_bearing_deg is None:
         bearing = best_launch_bearing_deg(formation, cfg.swarm, track, accept=accept)
     else:
@@ -265,10 +400,7 @@ def _flights(site, cfg, formation, track, accept):
     if not accept(spots):
         raise SafetyError("launch spots: a spot stands within the clearance of an obstacle or in a no-fly zone; "
                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
-    _check_a2a_at_launch(formation, spots, track)
-    paths = swarm_paths(track, formation, spots)
-    sep = check_separation(paths, formation)
-    return paths, spots, sep
+    return spots
 
 
 def _check_a2a_at_launch(formation: Formation, spots: np.ndarray, track: np.ndarray) -> None:

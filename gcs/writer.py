@@ -1,6 +1,7 @@
 """Writing a :class:`~gcs.plan.SwarmPlan` to its output directory (DESIGN.md §4).
 
-``DIR/uav<sysid>.waypoints`` and ``DIR/uav<sysid>.plan`` per UAV,
+``DIR/uav<sysid>.waypoints`` and ``DIR/uav<sysid>.plan`` per UAV (``uav<sysid>_s<k>.*`` per
+sortie k when the plan needs several, :mod:`gcs.sortie_files`),
 ``DIR/manifest.json``, ``DIR/plan.geojson`` (tracks, HPs, coverage circles,
 launch spots, for QGIS) and ``DIR/site.geojson`` (a copy of the input).  The
 directory is written atomically; the same plan gives the same bytes.
@@ -21,6 +22,7 @@ from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
 from .output import atomic_directory
 from .radio import a2a_range_m
+from .sortie_files import mission_file
 
 MANIFEST_FORMAT = "gcs-plan/1"
 RTL = mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
@@ -37,24 +39,42 @@ def _lonlat(plan, pts) -> list[list[float]]:
     return np.column_stack(cols).tolist()
 
 
+def _legs(route) -> list[dict]:
+    return [{"from": leg.start, "to": leg.goal, "steps": leg.steps, "exact_steps": leg.exact_steps,
+             "learned_steps": leg.learned_steps, "fallback": leg.fallback, "length_m": _r(leg.length_m)}
+            for leg in route.legs]
+
+
+def _return(sortie) -> str:
+    return "rtl" if sortie.missions[0].items[-1].command == RTL else "planned"
+
+
 def manifest(plan) -> dict:
-    """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning)."""
-    f, dep, route, cfg = plan.formation, plan.deployment, plan.route, plan.config
+    """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning).
+
+    Several sorties: ``uavs[]`` keeps what they share and ``sorties[]`` lists each one's HPs,
+    route and files (:mod:`gcs.sortie_files`).
+    """
+    f, dep, cfg = plan.formation, plan.deployment, plan.config
+    multi = len(plan.sorties) > 1
     hps = dep.hps_m[list(plan.hp_order)]
     hp_ll = _lonlat(plan, hps)
     uavs = []
-    for u, m in enumerate(plan.missions):
+    for u in range(f.size):
         e, n, up = (float(v) for v in f.offsets_m[u])
         lon, lat = plan.site.frame.to_geodetic(*plan.spots_m[u])
-        uavs.append({"sysid": f.sysids[u], "role": f.roles[u], "file": f"uav{f.sysids[u]}.waypoints",
-                     "plan_file": f"uav{f.sysids[u]}.plan",
-                     "offset_m": {"east": _r(e), "north": _r(n), "up": _r(up)},
-                     "launch": {"lat": _r(lat, 8), "lon": _r(lon, 8)},
-                     "cruise_alt_m": _r(route.polyline_m[0, 2] + up), "items": len(m.items)})
-    legs = [{"from": leg.start, "to": leg.goal, "steps": leg.steps, "exact_steps": leg.exact_steps,
-             "learned_steps": leg.learned_steps, "fallback": leg.fallback, "length_m": _r(leg.length_m)}
-            for leg in route.legs]
-    return {
+        entry = {"sysid": f.sysids[u], "role": f.roles[u]}
+        if not multi:
+            entry.update(_sortie_uav(plan, plan.sorties[0], u, None))
+        entry.update({"offset_m": {"east": _r(e), "north": _r(n), "up": _r(up)},
+                      "launch": {"lat": _r(lat, 8), "lon": _r(lon, 8)},
+                      "cruise_alt_m": _r(plan.sorties[0].route.polyline_m[0, 2] + up)})
+        if not multi:
+            entry["items"] = len(plan.sorties[0].missions[u].items)
+        uavs.append(entry)
+    first = plan.sorties[0]
+    routes = [s.route for s in plan.sorties]
+    out = {
         "format": MANIFEST_FORMAT,
         "generator": f"gcs {__version__}",
         "home": {"lat": _r(plan.site.home_lat, 8), "lon": _r(plan.site.home_lon, 8)},
@@ -66,39 +86,91 @@ def manifest(plan) -> dict:
         "limits": {"alt_min_m": cfg.grid.alt_min_m, "alt_max_m": cfg.grid.alt_max_m,
                    "a2a_range_m": _r(a2a_range_m(cfg.radio)), "a2a_margin_m": f.a2a_margin_m,
                    "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m},
-        "route": {"planner": route.planner, "method": route.method, "length_m": _r(route.length_m),
-                  "steps": route.steps, "exact_steps": route.exact_steps, "legs": legs,
+        "route": {"planner": first.route.planner, "method": first.route.method,
+                  "length_m": _r(sum(r.length_m for r in routes)), "steps": sum(r.steps for r in routes),
+                  "exact_steps": sum(r.exact_steps for r in routes), "legs": [g for r in routes for g in _legs(r)],
                   "separation_m": _r(plan.separation_m) if np.isfinite(plan.separation_m) else None},
         "mission": {"template": plan.template.name, "autopilot": plan.autopilot,
                     "cruise_speed_m_s": plan.template.cruise_speed_m_s, "dwell_s": plan.template.dwell_s,
                     "max_items": plan.template.max_items(plan.autopilot),
                     "endurance_s": plan.template.endurance_s, "reserve_fraction": plan.template.reserve_fraction,
-                    "return": "rtl" if plan.missions[0].items[-1].command == RTL else "planned",
-                    "return_note": plan.return_note},
+                    "return": _return(first) if not multi else
+                    ("rtl" if all(_return(s) == "rtl" for s in plan.sorties) else "planned"),
+                    "return_note": first.return_note if not multi else ""},
         "radio": dataclasses.asdict(cfg.radio),
         "seed": cfg.seed,
         "uavs": uavs,
     }
+    if multi:
+        out["sortie_split"] = _split_section(plan)
+        out["sorties"] = [_sortie_section(plan, k) for k in range(len(plan.sorties))]
+    return out
+
+
+# --------------------------------------------------------------------------- sorties (issue 13)
+
+def _sortie_uav(plan, sortie, u: int, k: int | None) -> dict:
+    sysid = plan.formation.sysids[u]
+    return {"file": mission_file(sysid, k), "plan_file": mission_file(sysid, k, "plan")}
+
+
+def _split_section(plan) -> dict:
+    split = plan.split
+    return {"sorties": len(plan.sorties), "method": split.method,
+            "objective": "least total modelled time: t(S) = overhead + exact closed-tour length / speed "
+                         "+ dwell x HPs, each t(S) within the usable endurance",
+            "model_total_s": _r(split.total_s, 1), "budget_s": _r(split.budget_s, 1),
+            "usable_endurance_s": _r(plan.template.usable_endurance_s, 1)}
+
+
+def _sortie_section(plan, k: int) -> dict:
+    from .plan import flight_time_s
+    s = plan.sorties[k]
+    start = sum(len(o.hps) for o in plan.sorties[:k])
+    hp_ll = _lonlat(plan, plan.deployment.hps_m[list(s.hps)])
+    uavs = [{"sysid": plan.formation.sysids[u], **_sortie_uav(plan, s, u, k + 1), "items": len(m.items),
+             "flight_time_s": _r(flight_time_s(s.paths_m[u], plan.template, len(s.hps)), 1)}
+            for u, m in enumerate(s.missions)]
+    return {"sortie": k + 1,
+            "hp_numbers": list(range(start + 1, start + len(s.hps) + 1)),
+            "hovering_points": [{"lat": p[1], "lon": p[0], "alt_m": p[2]} for p in hp_ll],
+            "model_time_s": _r(plan.split.times_s[k], 1),
+            "route": {"length_m": _r(s.route.length_m), "steps": s.route.steps, "exact_steps": s.route.exact_steps,
+                      "legs": _legs(s.route),
+                      "separation_m": _r(s.separation_m) if np.isfinite(s.separation_m) else None},
+            "return": _return(s), "return_note": s.return_note, "uavs": uavs}
+
+
+# ---------------------------------------------------------------------------
 
 
 def plan_geojson(plan) -> dict:
-    """Tracks, HPs, coverage circles and launch spots as a GeoJSON FeatureCollection (lon, lat, alt)."""
+    """Tracks, HPs, coverage circles and launch spots as a GeoJSON FeatureCollection (lon, lat, alt).
+
+    With several sorties every track, HP and circle also carries its ``sortie`` number."""
     f = plan.formation
+    multi = len(plan.sorties) > 1
     feats = []
-    for u, path in enumerate(plan.paths_m):
-        feats.append({"type": "Feature", "properties": {"kind": "track", "sysid": f.sysids[u], "role": f.roles[u]},
-                      "geometry": {"type": "LineString", "coordinates": _lonlat(plan, path)}})
+    for u in range(f.size):
+        for k, s in enumerate(plan.sorties):
+            feats.append({"type": "Feature", "properties": {"kind": "track", "sysid": f.sysids[u], "role": f.roles[u],
+                                                            **({"sortie": k + 1} if multi else {})},
+                          "geometry": {"type": "LineString", "coordinates": _lonlat(plan, s.paths_m[u])}})
         feats.append({"type": "Feature", "properties": {"kind": "launch", "sysid": f.sysids[u]},
                       "geometry": {"type": "Point", "coordinates": _lonlat(plan, plan.spots_m[u])[0]}})
-    for rank, i in enumerate(plan.hp_order):
-        hp = plan.deployment.hps_m[i]
-        circle = shapely.buffer(shapely.points(hp[:2]), plan.radius_m, quad_segs=16)
-        ring = np.asarray(circle.exterior.coords)
-        feats.append({"type": "Feature", "properties": {"kind": "hp", "visit": rank + 1, "alt_m": _r(hp[2])},
-                      "geometry": {"type": "Point", "coordinates": _lonlat(plan, hp[:2])[0]}})
-        feats.append({"type": "Feature", "properties": {"kind": "coverage", "visit": rank + 1,
-                                                        "radius_m": _r(plan.radius_m)},
-                      "geometry": {"type": "Polygon", "coordinates": [_lonlat(plan, ring)]}})
+    rank = 0
+    for k, s in enumerate(plan.sorties):
+        tag = {"sortie": k + 1} if multi else {}
+        for i in s.hps:
+            rank += 1
+            hp = plan.deployment.hps_m[i]
+            circle = shapely.buffer(shapely.points(hp[:2]), plan.radius_m, quad_segs=16)
+            ring = np.asarray(circle.exterior.coords)
+            feats.append({"type": "Feature", "properties": {"kind": "hp", "visit": rank, "alt_m": _r(hp[2]), **tag},
+                          "geometry": {"type": "Point", "coordinates": _lonlat(plan, hp[:2])[0]}})
+            feats.append({"type": "Feature", "properties": {"kind": "coverage", "visit": rank,
+                                                            "radius_m": _r(plan.radius_m), **tag},
+                          "geometry": {"type": "Polygon", "coordinates": [_lonlat(plan, ring)]}})
     return {"type": "FeatureCollection", "features": feats}
 
 
@@ -110,11 +182,14 @@ def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes) -> list[str]:
     """Write every file of the plan into ``out_dir`` atomically; returns the file names written."""
     names = []
     with atomic_directory(out_dir) as tmp:
-        for u, m in enumerate(plan.missions):
-            sysid = plan.formation.sysids[u]
-            (tmp / f"uav{sysid}.waypoints").write_text(format_waypoints(m), encoding="utf-8", newline="")
-            (tmp / f"uav{sysid}.plan").write_text(format_plan(m), encoding="utf-8", newline="")
-            names += [f"uav{sysid}.waypoints", f"uav{sysid}.plan"]
+        multi = len(plan.sorties) > 1
+        for k, sortie in enumerate(plan.sorties):
+            for u, m in enumerate(sortie.missions):
+                sysid = plan.formation.sysids[u]
+                wp, qgc = (mission_file(sysid, k + 1 if multi else None, ext) for ext in ("waypoints", "plan"))
+                (tmp / wp).write_text(format_waypoints(m), encoding="utf-8", newline="")
+                (tmp / qgc).write_text(format_plan(m), encoding="utf-8", newline="")
+                names += [wp, qgc]
         (tmp / "manifest.json").write_text(_dumps(manifest(plan)), encoding="utf-8")
         (tmp / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
         (tmp / "site.geojson").write_bytes(site_bytes)

@@ -14,6 +14,7 @@ from ..errors import LinkError, MissionFormatError
 from ..link import Link, connect, discover, load_key
 from ..mission.items import Mission
 from ..mission.waypoints import read_waypoints
+from ..sortie_files import sortie_manifest
 
 
 def add_link_flags(p, *, many: bool = True) -> None:
@@ -44,8 +45,16 @@ class PlannedUav:
     mission: Mission
 
 
-def read_plan_uavs(directory: str | Path) -> tuple[str, list[PlannedUav]]:
-    """(autopilot, UAVs) of a ``gcs plan`` output directory (manifest.json + uav<sysid>.waypoints)."""
+def add_sortie_flag(p, what: str) -> None:
+    """--sortie K: which sortie of a plan split into several (required then)."""
+    p.add_argument("--sortie", type=int, default=None, metavar="K",
+                   help=f"{what} sortie K of a plan split into sorties (its uav<sysid>_s<K>.waypoints); "
+                        "required for such a plan")
+
+
+def read_plan_uavs(directory: str | Path, sortie: int | None = None) -> tuple[str, list[PlannedUav]]:
+    """(autopilot, UAVs) of a ``gcs plan`` output directory (manifest.json + uav<sysid>.waypoints),
+    of sortie ``sortie`` (1-based) for a plan split into several."""
     d = Path(directory)
     try:
         m = json.loads((d / "manifest.json").read_text(encoding="utf-8"))
@@ -53,6 +62,7 @@ def read_plan_uavs(directory: str | Path) -> tuple[str, list[PlannedUav]]:
         raise MissionFormatError(f"{d}: no manifest.json — give a directory written by `gcs plan --out DIR`") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MissionFormatError(f"{d}/manifest.json cannot be read: {exc}") from None
+    m = sortie_manifest(m, sortie, d)
     autopilot = str(m.get("mission", {}).get("autopilot", "ardupilot"))
     uavs = []
     for u in m.get("uavs", []):

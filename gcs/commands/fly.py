@@ -9,7 +9,7 @@ from ..errors import GcsError, SafetyError, VerifyError
 from ..link import download_mission, fly_swarm, verify_mission
 from ..link.flight import position
 from ..link.connection import m
-from ._vehicles import add_link_flags, link_config, open_links, read_plan_uavs
+from ._vehicles import add_link_flags, add_sortie_flag, link_config, open_links, read_plan_uavs
 
 
 def add_parser(sub) -> None:
@@ -19,6 +19,7 @@ def add_parser(sub) -> None:
                                    "reporting each hovering point (HP) reached.")
     p.add_argument("dir", metavar="DIR", help="the plan directory that was uploaded")
     add_link_flags(p)
+    add_sortie_flag(p, "fly")
     p.add_argument("--timeout-s", type=float, default=3600.0, help="give up following after this (default 3600)")
     p.add_argument("--spot-tolerance-m", type=float, default=5.0,
                    help="each vehicle must stand this close to its planned launch spot (default 5 m)")
@@ -49,7 +50,7 @@ def geodesic_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
 
 
 def run(args) -> int:
-    _autopilot, uavs = read_plan_uavs(args.dir)
+    _autopilot, uavs = read_plan_uavs(args.dir, args.sortie)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
     hp_of: dict[int, dict[int, int]] = {}      # sysid -> seq of a NAV_LOITER_TIME -> HP number (1-based)

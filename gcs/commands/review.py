@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def add_parser(sub) -> None:
@@ -17,6 +18,9 @@ def add_parser(sub) -> None:
     p.add_argument("--endurance-s", dest="endurance_s", type=float, default=None, metavar="S",
                    help="usable flight time in seconds, reserve deducted (default: the mission template's "
                         "endurance_s less its reserve)")
+    p.add_argument("--sortie", type=int, default=None, metavar="K",
+                   help="review sortie K only of a plan split into sorties (default: every sortie, one table "
+                        "and one report DIR/review_s<k>.html each)")
     p.add_argument("--no-html", action="store_true", help="print the checks only, write no report")
     p.set_defaults(func=run)
 
@@ -35,14 +39,26 @@ def format_table(review) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..review import review_plan, write_report
+    from ..review.load import read_manifest
+    from ..sortie_files import sortie_count
 
-    review = review_plan(args.dir, endurance_s=args.endurance_s)
-    print(format_table(review))
-    if not args.no_html:
-        path = write_report(review, args.out)
-        print(f"report         {path}")
-    n = len(review.failed)
-    print(f"review         {'PASS' if review.passed else 'FAIL'}: {len(review.checks) - n} of "
-          f"{len(review.checks)} checks passed")
+    n = sortie_count(read_manifest(Path(args.dir)))
+    which = [args.sortie] if args.sortie is not None or n == 1 else list(range(1, n + 1))
+    passed = True
+    for k in which:
+        review = review_plan(args.dir, endurance_s=args.endurance_s, sortie=k)
+        if len(which) > 1:
+            print(f"sortie {k} of {n}")
+        print(format_table(review))
+        if not args.no_html:
+            out = args.out
+            if out is not None and len(which) > 1:
+                out = str(Path(out).with_name(f"{Path(out).stem}_s{k}{Path(out).suffix}"))
+            path = write_report(review, out)
+            print(f"report         {path}")
+        failed = len(review.failed)
+        print(f"review         {'PASS' if review.passed else 'FAIL'}: {len(review.checks) - failed} of "
+              f"{len(review.checks)} checks passed{f' (sortie {k} of {n})' if n > 1 else ''}")
+        passed = passed and review.passed
     sys.stdout.flush()
-    return 0 if review.passed else 1
+    return 0 if passed else 1

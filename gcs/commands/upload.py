@@ -8,7 +8,7 @@ import time
 
 from ..errors import GcsError, UploadError
 from ..link import download_mission, upload_mission, verify_mission
-from ._vehicles import ProgressBars, add_link_flags, link_config, open_links, read_plan_uavs
+from ._vehicles import ProgressBars, add_link_flags, add_sortie_flag, link_config, open_links, read_plan_uavs
 
 
 def add_parser(sub) -> None:
@@ -21,6 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="upload even if `gcs review DIR` fails (not recommended: fix the plan instead)")
     add_link_flags(p)
+    add_sortie_flag(p, "upload")
     p.set_defaults(func=run)
 
 
@@ -81,8 +82,8 @@ def run(args) -> int:
     if args.force:
         print("warning: --force: uploading without the review gate", file=sys.stderr)
     else:
-        refuse_if_failed(args.dir)          # SafetyError naming the failed checks
-    autopilot, uavs = read_plan_uavs(args.dir)
+        refuse_if_failed(args.dir, sortie=args.sortie)   # SafetyError naming the failed checks
+    autopilot, uavs = read_plan_uavs(args.dir, args.sortie)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
     bars = ProgressBars([u.sysid for u in uavs], args.quiet)

@@ -189,6 +189,19 @@ def load_template(name_or_path: str | Path = DEFAULT_TEMPLATE) -> MissionTemplat
                       f"{', '.join(list_templates()) or 'none'}, or give a path to a .toml file")
 
 
+def override_template(template: MissionTemplate, changes: Mapping[str, Any], source: str = "flags") -> MissionTemplate:
+    """``template`` with the given keys replaced, each validated as in a template file (ConfigError names it)."""
+    import dataclasses
+    checked = {}
+    for key, v in changes.items():
+        if v is None:
+            continue
+        if key not in _KEYS:
+            raise ConfigError(f"{source}: unknown template key '{key}'")
+        checked[key] = _value(f"{source} (template {template.name})", key, v)
+    return dataclasses.replace(template, **checked) if checked else template
+
+
 def template_fields() -> dict[str, str]:
     """TOML key → type/range summary, for ``--help`` and the README."""
     out = {}
@@ -205,4 +218,4 @@ def template_fields() -> dict[str, str]:
 
 
 __all__ = ["MissionTemplate", "DEFAULT_TEMPLATE", "AUTOPILOTS", "load_template", "parse_template",
-           "template_from_mapping", "list_templates", "template_fields"]
+           "template_from_mapping", "list_templates", "template_fields", "override_template"]

@@ -194,8 +194,9 @@ def check_separation(d: PlanData) -> CheckResult:
 
 
 def covered_users(d: PlanData) -> np.ndarray:
-    """(M,) bool: GU within the manifest's r_s (horizontally) of at least one manifest HP (eq. 3)."""
-    users, hps = d.site.users, d.hps_m
+    """(M,) bool: GU within the manifest's r_s (horizontally) of at least one manifest HP (eq. 3),
+    over every sortie of the plan."""
+    users, hps = d.site.users, d.plan_hps_m
     if len(hps) == 0:
         return np.zeros(len(users), dtype=bool)
     r = float(d.manifest["coverage"]["radius_m"])
@@ -222,8 +223,10 @@ def check_coverage(d: PlanData, covered: np.ndarray) -> CheckResult:
         notes.append(f"the manifest claims Υ = {claimed:.3f}")
     ok = rate >= th - 1e-12 and hovers_at_hps
     fig = f"Υ = {rate:.3f} ({int(covered.sum())}/{m} GUs), need ≥ {th:g}"
+    of = (f" (the plan's {len(d.plan_hps_m)} HPs over its {d.sortie[1]} sorties; this sortie {d.sortie[0]} "
+          f"hovers at {len(d.hps_m)})" if d.sortie else "")
     return CheckResult("coverage", ok, fig, "; ".join(notes) or
-                       f"{len(d.hps_m)} HPs, r_s = {float(d.manifest['coverage']['radius_m']):.1f} m")
+                       f"{len(d.plan_hps_m)} HPs, r_s = {float(d.manifest['coverage']['radius_m']):.1f} m{of}")
 
 
 def radio_config(d: PlanData) -> RadioConfig:
@@ -381,22 +384,26 @@ def run_checks(d: PlanData, *, endurance_s: float | None = None) -> Review:
     return Review(checks, d, covered, tuple(c[0] for c in clearance), used)
 
 
-def review_plan(directory: str | Path, *, endurance_s: float | None = None) -> Review:
+def review_plan(directory: str | Path, *, endurance_s: float | None = None, sortie: int | None = None) -> Review:
     """Read the plan directory ``gcs plan`` wrote and run every check (MissionFormatError if malformed).
 
     ``endurance_s`` is the usable flight time (s, reserve already deducted);
-    default: the mission template's ``usable_endurance_s``.
+    default: the mission template's ``usable_endurance_s``.  ``sortie`` (1-based)
+    picks one sortie of a plan split into several.
     """
-    return run_checks(read_plan_dir(directory), endurance_s=endurance_s)
+    return run_checks(read_plan_dir(directory, sortie), endurance_s=endurance_s)
 
 
-def refuse_if_failed(directory: str | Path, *, endurance_s: float | None = None) -> Review:
+def refuse_if_failed(directory: str | Path, *, endurance_s: float | None = None,
+                     sortie: int | None = None) -> Review:
     """Review ``directory``; raise :class:`~gcs.errors.SafetyError` naming the failed checks (for ``gcs upload``)."""
-    r = review_plan(directory, endurance_s=endurance_s)
+    r = review_plan(directory, endurance_s=endurance_s, sortie=sortie)
     if not r.passed:
         names = ", ".join(sorted(r.failed))
-        raise SafetyError(f"{directory}: the plan fails its review ({names}); run `gcs review {directory}` "
-                          "for the figures, fix the plan, or pass --force to upload anyway")
+        which = f" --sortie {sortie}" if sortie is not None else ""
+        raise SafetyError(f"{directory}: the plan{f' (sortie {sortie})' if sortie else ''} fails its review "
+                          f"({names}); run `gcs review {directory}{which}` for the figures, fix the plan, or pass "
+                          "--force to upload anyway")
     return r
 
 

@@ -24,6 +24,7 @@ from ..mission.items import Mission, mavlink2, wire_diff
 from ..mission.qgc_plan import read_plan
 from ..mission.waypoints import read_waypoints
 from ..site import Site, load_site
+from ..sortie_files import sortie_manifest
 
 C = mavlink2
 #: nav commands flying to the item's position (lat/lon 0, 0 = where the vehicle is)
@@ -99,9 +100,16 @@ class PlanData:
     directory: Path
     manifest: dict
     site: Site
-    hps_m: np.ndarray             # (H, 3) manifest HPs in visiting order, local metres
+    hps_m: np.ndarray             # (H, 3) manifest HPs in visiting order, local metres (this sortie's)
     uavs: tuple[UavFlight, ...]
     head: int                     # index of the head in ``uavs``
+    all_hps_m: np.ndarray | None = None   # every HP of the plan (all sorties); None: ``hps_m``
+    sortie: tuple[int, int] | None = None  # (k, of S) when the plan has several sorties
+
+    @property
+    def plan_hps_m(self) -> np.ndarray:
+        """Every HP of the plan, over all its sorties (the coverage is the plan's)."""
+        return self.hps_m if self.all_hps_m is None else self.all_hps_m
 
     def limit(self, key: str) -> float:
         """``manifest.limits[key]`` as a float."""
@@ -268,22 +276,32 @@ def _uav(directory: Path, u: dict, m: dict, site: Site, autopilot: str) -> UavFl
                      _frozen(off), _frozen(launch), _frozen(home), items, nav, seqs, cmds, dwell, path, speed)
 
 
-def read_plan_dir(directory: str | Path) -> PlanData:
-    """Read a ``gcs plan`` output directory into a :class:`PlanData` (MissionFormatError, exit 2, if malformed)."""
+def _hps(directory: Path, site: Site, points) -> np.ndarray:
+    try:
+        return np.array([[*_xy(site, float(h["lat"]), float(h["lon"])), float(h["alt_m"])]
+                         for h in points]).reshape(-1, 3)
+    except (KeyError, TypeError, ValueError):
+        raise _bad(directory, "manifest.json hovering_points must be [{lat, lon, alt_m}, ...]") from None
+
+
+def read_plan_dir(directory: str | Path, sortie: int | None = None) -> PlanData:
+    """Read a ``gcs plan`` output directory into a :class:`PlanData` (MissionFormatError, exit 2, if malformed).
+
+    ``sortie`` (1-based) picks one sortie of a plan split into several (required then;
+    :func:`gcs.sortie_files.sortie_manifest`)."""
     directory = Path(directory)
-    m = read_manifest(directory)
+    m = sortie_manifest(read_manifest(directory), sortie, directory)
     site = _site(directory, m)
     autopilot = str(m.get("mission", {}).get("autopilot", "ardupilot"))
     if autopilot not in ("ardupilot", "px4"):
         raise _bad(directory, f"manifest.json mission.autopilot = {autopilot!r} (expected ardupilot or px4)")
     uavs = tuple(_uav(directory, u, m, site, autopilot) for u in m["uavs"])
-    try:
-        hps = np.array([[*_xy(site, float(h["lat"]), float(h["lon"])), float(h["alt_m"])]
-                        for h in m["hovering_points"]]).reshape(-1, 3)
-    except (KeyError, TypeError, ValueError):
-        raise _bad(directory, "manifest.json hovering_points must be [{lat, lon, alt_m}, ...]") from None
+    hps = _hps(directory, site, m["hovering_points"])
+    every = _hps(directory, site, m["all_hovering_points"]) if "all_hovering_points" in m else None
     head = next(i for i, u in enumerate(uavs) if u.role == "head")
-    return PlanData(directory, m, site, _frozen(hps), uavs, head)
+    where = (int(m["sortie"]["index"]), int(m["sortie"]["of"])) if "sortie" in m else None
+    return PlanData(directory, m, site, _frozen(hps), uavs, head,
+                    None if every is None else _frozen(every), where)
 
 
 def path_length_m(path: np.ndarray) -> float:

@@ -111,7 +111,8 @@ def build_html(review) -> str:
                f'<span class="badge fail">FAIL</span> <span>{len(review.failed)} of {len(review.checks)} checks '
                f'failed: {_e(", ".join(c.name for c in review.checks if not c.passed))}</span>')
     cov = m["coverage"]
-    meta = (f'{_e(d.site.area_name or Path(d.site.source).name)} · home {m["home"]["lat"]:.6f}, '
+    sortie = f'sortie {d.sortie[0]} of {d.sortie[1]} · ' if d.sortie else ""
+    meta = (f'{sortie}{_e(d.site.area_name or Path(d.site.source).name)} · home {m["home"]["lat"]:.6f}, '
             f'{m["home"]["lon"]:.6f} · {len(d.uavs)} UAVs, {len(d.hps_m)} HPs · r_s {cov["radius_m"]:.0f} m · '
             f'template {_e(m["mission"].get("template", "?"))} ({_e(m["mission"].get("autopilot", "?"))}) · '
             f'{_e(m.get("generator", ""))}')
@@ -143,6 +144,9 @@ def build_html(review) -> str:
 
 
 def write_report(review, path: str | Path | None = None) -> Path:
-    """Write the report of ``review`` to ``path`` (default ``DIR/review.html``) atomically; returns the path."""
-    path = Path(path) if path is not None else review.data.directory / "review.html"
+    """Write the report of ``review`` to ``path`` atomically (default ``DIR/review.html``,
+    ``DIR/review_s<k>.html`` for sortie k of a plan of several); returns the path."""
+    if path is None:
+        d = review.data
+        path = d.directory / (f"review_s{d.sortie[0]}.html" if d.sortie else "review.html")
     return write_atomic(path, build_html(review))
