@@ -27,12 +27,12 @@ def test_paper_scenario_plans_and_passes_review(tmp_path, seed):
     assert review.passed, sorted(review.failed)
 
 
-def test_a_flight_longer_than_the_usable_endurance_is_refused(tmp_path, capsys):
-    short = tmp_path / "short.toml"
-    short.write_text('description = "a small quad"\nendurance_s = 600.0\nreserve_fraction = 0.25\n')
+def test_an_hp_that_no_sortie_within_the_usable_endurance_can_serve_is_refused(tmp_path, capsys):
+    short = tmp_path / "short.toml"   # longer flights are split into sorties (test_plan_sorties.py)
+    short.write_text('description = "a small quad"\nendurance_s = 120.0\nreserve_fraction = 0.25\n')
     out = tmp_path / "plan"
     assert main(["plan", "--quiet", "--area", "examples/paper_site.geojson", "--template", str(short),
                  "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert "more than the usable endurance 7.5 min" in err and err.count("\n") == 1
+    assert "alone takes" in err and "more than the usable endurance 1.5 min" in err and err.count("\n") == 1
     assert not out.exists()
