@@ -40,6 +40,8 @@ from .templates import MissionTemplate
 
 C = mavlink2
 EARTH_R_M = 6378137.0
+#: the common start moment comes this long after the slowest UAV is expected at the top of its climb (s)
+START_MARGIN_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -94,9 +96,9 @@ def timeline(items: Sequence[MissionItem], cruise_m_s: float, rates: Rates) -> l
         elif it.command == C.MAV_CMD_NAV_TAKEOFF:
             t += _leg_s(0.0, it.z, speed, rates)
             prev = it
-        elif it.command == C.MAV_CMD_NAV_LAND and prev is not None:
-            t += _leg_s(*_leg(prev, it), speed, rates) if (it.x, it.y) != (0, 0) else 0.0
-            t += prev.z / rates.down_m_s
+        elif it.command == C.MAV_CMD_NAV_LAND and prev is not None:     # over the landing point, then down
+            t += _leg(prev, it)[0] / speed if (it.x, it.y) != (0, 0) else 0.0
+            t += max(prev.z, 0.0) / rates.down_m_s
         elif it.command in _NAV_POS and prev is not None:
             t += _leg_s(*_leg(prev, it), speed, rates)
             prev = it
@@ -148,7 +150,7 @@ def _speed_for(items, lo: int, hi: int, target_s: float, cruise: float, rates: R
 
 
 def synchronise(missions: Sequence[Mission], template: MissionTemplate, autopilot: str, *,
-                start_margin_s: float = 5.0) -> tuple[tuple[Mission, ...], Timing]:
+                start_margin_s: float = START_MARGIN_S) -> tuple[tuple[Mission, ...], Timing]:
     """The missions (head first) with the synchronised start and per-section speeds (module docstring)."""
     rates, cruise = RATES[autopilot], template.cruise_speed_m_s
     flights = [list(m.flight_items) for m in missions]
@@ -204,4 +206,4 @@ def _speed_type(items: Sequence[MissionItem]) -> float:
     return float(first.param1) if first is not None else 1.0
 
 
-__all__ = ["RATES", "Rates", "Timing", "synchronise", "timeline", "unsynchronised"]
+__all__ = ["RATES", "START_MARGIN_S", "Rates", "Timing", "synchronise", "timeline", "unsynchronised"]
