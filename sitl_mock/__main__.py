@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="vehicle i listens on base+10·i (default 5760); 0 = free ports, see --ports-file")
     p.add_argument("--sysid-base", type=int, default=1, help="sysid of vehicle 0 (default 1)")
     p.add_argument("--udp", action="store_true", help="listen on UDP instead of TCP (connect with udpout:)")
+    p.add_argument("--gcs-udp", type=int, metavar="PORT",
+                   help="PX4 layout: every vehicle sends to UDP PORT on --host (PX4 SITL: 14550); one "
+                        "`udpin:HOST:PORT` link then sees every vehicle")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--ports-file", type=Path, help="write the chosen ports as JSON here once listening")
     p.add_argument("--max-items", type=int, default=650, help="mission capacity incl. home (default 650)")
@@ -96,6 +99,7 @@ def config_from_args(a: argparse.Namespace) -> FleetConfig:
                        fail=a.fail, fail_ack=a.fail_ack, state_dir=a.state_dir,
                        timing=Timing(rerequest_s=a.rerequest_s, upload_timeout_s=a.upload_timeout_s))
     return FleetConfig(vehicles=a.vehicles, base_port=a.base_port, sysid_base=a.sysid_base, udp=a.udp,
+                       gcs_udp_port=a.gcs_udp,
                        host=a.host, vehicle=vc)
 
 

@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .transport import serve_tcp, serve_udp
+from .transport import serve_tcp, serve_udp, serve_udp_to_gcs
 from .vehicle import Vehicle, VehicleConfig
 
 TICK_S = 0.02
@@ -30,6 +30,9 @@ class FleetConfig:
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     #: east offset between the homes of consecutive vehicles (m), so a swarm does not share one spot
     home_spacing_m: float = 5.0
+    #: PX4 layout: every vehicle's UDP link sends to this ground-station port on ``host`` (PX4 SITL: 14550),
+    #: so one ``udpin:`` link sees every vehicle; None: each vehicle answers whoever writes to it
+    gcs_udp_port: int | None = None
 
 
 class Fleet:
@@ -54,6 +57,8 @@ class Fleet:
     @property
     def urls(self) -> list[str]:
         """Connection strings a ground station uses, one per vehicle."""
+        if self.cfg.gcs_udp_port is not None:
+            return [f"udpin:{self.cfg.host}:{self.cfg.gcs_udp_port}"] * len(self.ports)
         scheme = "udpout" if self.cfg.udp else "tcp"
         return [f"{scheme}:{self.cfg.host}:{p}" for p in self.ports]
 
@@ -65,7 +70,10 @@ class Fleet:
         try:
             for i, v in enumerate(self.vehicles):
                 port = 0 if self.cfg.base_port == 0 else self.cfg.base_port + 10 * i
-                if self.cfg.udp:
+                if self.cfg.gcs_udp_port is not None:
+                    tr = await serve_udp_to_gcs(v, self.cfg.host, port, (self.cfg.host, self.cfg.gcs_udp_port))
+                    self.ports.append(tr.get_extra_info("sockname")[1])
+                elif self.cfg.udp:
                     tr = await serve_udp(v, self.cfg.host, port)
                     self.ports.append(tr.get_extra_info("sockname")[1])
                 else:

@@ -126,6 +126,32 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         chan.feed(data)
 
 
+class _UdpToGcs(asyncio.DatagramProtocol):
+    """PX4's GCS link: one channel that sends to a fixed ground-station address, whoever writes to us."""
+
+    def __init__(self, vehicle, loop, gcs_addr) -> None:
+        self.vehicle, self.loop, self.gcs_addr = vehicle, loop, gcs_addr
+        self.chan: Channel | None = None
+
+    def connection_made(self, transport) -> None:
+        self.chan = Channel(self.vehicle, self.loop, lambda b: transport.sendto(b, self.gcs_addr), 0)
+        self.vehicle.attach(self.chan)
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.chan.feed(data)
+
+    def error_received(self, exc) -> None:
+        pass    # nobody listens on the GCS port yet: PX4 keeps sending
+
+
+async def serve_udp_to_gcs(vehicle, host: str, port: int, gcs_addr: tuple[str, int]):
+    """PX4 layout: bind ``host:port`` and send everything to ``gcs_addr`` (a ground station's ``udpin:``)."""
+    loop = asyncio.get_running_loop()
+    transport, _proto = await loop.create_datagram_endpoint(lambda: _UdpToGcs(vehicle, loop, gcs_addr),
+                                                            local_addr=(host, port))
+    return transport
+
+
 async def serve_udp(vehicle, host: str, port: int):
     """Listen on UDP ``host:port``; each sender address becomes a channel (answered where it came from)."""
     loop = asyncio.get_running_loop()

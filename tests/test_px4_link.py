@@ -132,3 +132,24 @@ def test_fly_puts_px4_vehicles_in_auto_mission_arms_them_and_follows_them_to_lan
     from sitl_mock import px4
     assert modes == [px4.AUTO_MISSION] * 2
     assert reached[0][0] == 0 and reached[0][-1] == len(read_waypoints(d / "uav1.waypoints", autopilot="px4").items) - 1
+
+
+def _free_udp_port() -> int:
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_one_udpin_link_sees_every_px4_vehicle_sending_to_the_gcs_port(tmp_path, capsys):
+    from sitl_mock import Fleet, FleetConfig, VehicleConfig
+    d = _px4_plan_dir(tmp_path, [1, 2, 3])
+    port = _free_udp_port()
+    cfg = FleetConfig(vehicles=3, base_port=0, gcs_udp_port=port,
+                      vehicle=VehicleConfig(autopilot="px4", timing=FAST_TIMING))
+    with Fleet(cfg) as f:
+        assert set(f.urls) == {f"udpin:127.0.0.1:{port}"}
+        assert main(["upload", str(d), "--force", "--connect", f.urls[0]]) == 0
+        held = [len(f.vehicle(s).items[0]) for s in (1, 2, 3)]
+    out = capsys.readouterr().out
+    assert out.count("ok: verified") == 3 and held == [6, 7, 8]
