@@ -1,59 +1,132 @@
 """Command line: ``gcs <subcommand>``; it only wires the pipeline's stages together.
 
 Each subcommand lives in its own ``gcs/commands/<name>.py`` module exposing
-``add_parser(subparsers)``, which registers the parser and sets ``func``.  A
-:class:`~gcs.errors.GcsError` is printed on one line (``gcs: error: ...``) and
-the process exits with its ``exit_code``; ``--debug`` shows the traceback.
+``add_parser(subparsers)``, which registers the parser and sets ``func``.  Only
+the module of the command being run is imported (``gcs --help`` imports none),
+so starting is fast.  Every failure becomes one line on stderr and the exit
+code of docs/exit-codes.md: 2 bad input, 1 runtime failure, 130 interrupted;
+``--debug`` adds the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
+import threading
+import traceback
 from typing import Sequence
 
+from . import __version__
 from .errors import GcsError
+from .interrupts import interrupted_message
 
-#: subcommand modules under gcs.commands, in the order ``--help`` lists them
-COMMANDS = ("site", "scenario", "plan", "experiment", "review", "upload", "download", "fly")
+#: subcommand → its one-line help (what ``gcs --help`` lists, in this order); tests/test_cli.py checks that
+#: each module registers the same text
+COMMANDS = {
+    "site": "validate a site GeoJSON and print a summary",
+    "scenario": "write a synthetic site GeoJSON (the paper's scenario)",
+    "plan": "plan the swarm's missions for a site and write them",
+    "experiment": "reproduce the paper's figures (Fig. 3, 4, 5)",
+    "review": "check a plan directory and write its HTML report",
+    "upload": "upload a plan to its vehicles, read it back and verify it",
+    "download": "read a vehicle's mission into a .waypoints file",
+    "fly": "fly an uploaded plan: verify, arm, start, follow until landed",
+}
+
+EXIT_OK, EXIT_RUNTIME, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with a usage error on one line (``gcs plan: error: ... (see gcs plan --help)``), exit 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def register(sub, package: str, names) -> None:
     """Import ``package.<name>`` for each name and let it add its parser to ``sub``."""
     for name in names:
         importlib.import_module(f"{package}.{name}").add_parser(sub)
+    for p in sub.choices.values():
+        _add_debug(p)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="gcs", description="Mission generator for UAV swarms: site -> grid -> HPs -> route -> missions.")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+def _add_debug(p: argparse.ArgumentParser) -> None:
+    """``--debug`` is accepted after the subcommand too."""
+    if "--debug" not in p._option_string_actions:
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``argv``, only the module of the command ``argv`` names is imported."""
+    parser = Parser(prog="gcs", description="Mission generator for UAV swarms: site -> grid -> HPs -> route -> "
+                                            "missions. Exit codes: 0 done, 1 runtime failure, 2 bad input, "
+                                            "130 interrupted (docs/exit-codes.md).")
+    parser.add_argument("--version", action="version", version=f"gcs {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    register(sub, "gcs.commands", COMMANDS)
+    wanted = None if argv is None else next((a for a in argv if not a.startswith("-")), None)
+    if wanted in COMMANDS:
+        for name in COMMANDS:
+            if name == wanted:
+                register(sub, "gcs.commands", [name])
+            else:
+                sub.add_parser(name, help=COMMANDS[name], add_help=False)
+    elif argv is None:
+        register(sub, "gcs.commands", COMMANDS)
+    else:
+        for name, text in COMMANDS.items():
+            sub.add_parser(name, help=text, add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``gcs`` console script; returns the exit code."""
+    """Entry point of the ``gcs`` console script; returns the exit code (never raises, but SystemExit of --help)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler) \
+        if _main_thread() else None
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    debug = "--debug" in argv
     try:
+        args = build_parser(argv).parse_args(argv)
         return int(args.func(args) or 0)
     except GcsError as exc:
-        if args.debug:
-            raise
-        print(f"gcs: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return _fail(f"gcs: error: {exc}", exc.exit_code, debug)
     except KeyboardInterrupt:
-        print("gcs: interrupted", file=sys.stderr)
-        return 130
+        if previous is not None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)   # a second Ctrl-C must not interrupt the message
+        return _fail(interrupted_message(), EXIT_INTERRUPTED, debug)
     except BrokenPipeError:             # e.g. `gcs plan ... | head`: the reader went away, not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
+        return EXIT_RUNTIME
+    except MemoryError:
+        return _fail("gcs: error: out of memory; try a coarser grid (--cell) or a smaller site", EXIT_RUNTIME, debug)
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(f"gcs: error: {where}{exc.strerror or exc}", EXIT_RUNTIME, debug)
+    except Exception as exc:            # a bug of ours: still one line, and how to see more
+        return _fail(f"gcs: internal error: {type(exc).__name__}: {exc} (a bug; rerun with --debug for the "
+                     "traceback and report it)", EXIT_RUNTIME, debug)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
+def _fail(line: str, code: int, debug: bool) -> int:
+    if debug:
+        traceback.print_exc()
+    with contextlib.suppress(BrokenPipeError, ValueError):
+        sys.stdout.flush()
+    print(" ".join(line.split("\n")), file=sys.stderr, flush=True)
+    return code
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
 
 
 if __name__ == "__main__":  # pragma: no cover

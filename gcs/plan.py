@@ -25,7 +25,7 @@ from shapely.geometry import Point
 
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
-from .errors import SafetyError, UnreachableError
+from .errors import ConfigError, SafetyError, UnreachableError
 from .grid import Grid, build_grid
 from .mission.build import build_mission
 from .mission.items import Mission
@@ -280,7 +280,7 @@ def _check_a2a_at_launch(formation: Formation, spots: np.ndarray, track: np.ndar
         for u in range(1, formation.size):
             d = float(np.linalg.norm(np.array([*spots[u], end + up[u]]) - head))
             if d > limit + 1e-6:
-                raise SafetyError(f"{formation.name(u)}: its launch spot is {d:.1f} m from the head's at the top "
+                raise ConfigError(f"{formation.name(u)}: its launch spot is {d:.1f} m from the head's at the top "
                                   f"of the climb, beyond the A2A range r_ij = {formation.a2a_range_m:.1f} m minus "
                                   f"margin {formation.a2a_margin_m:g} m (C3): lower swarm.launch_spacing_m or give "
                                   "swarm.launch_spots_m")

@@ -1,4 +1,4 @@
-"""Writing a :class:`~gcs.plan.SwarmPlan` to its output directory (DESIGN.md §4).
+"""Writing a :class:`~gcs.plan.SwarmPlan` to its output directory (docs/output-files.md).
 
 ``DIR/uav<sysid>.waypoints`` and ``DIR/uav<sysid>.plan`` per UAV,
 ``DIR/manifest.json``, ``DIR/plan.geojson`` (tracks, HPs, coverage circles,
@@ -19,7 +19,7 @@ from . import __version__
 from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
-from .output import atomic_directory
+from .output import reserve_dir
 from .radio import a2a_range_m
 
 MANIFEST_FORMAT = "gcs-plan/1"
@@ -38,7 +38,7 @@ def _lonlat(plan, pts) -> list[list[float]]:
 
 
 def manifest(plan) -> dict:
-    """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning)."""
+    """The manifest: every field is described in docs/output-files.md."""
     f, dep, route, cfg = plan.formation, plan.deployment, plan.route, plan.config
     hps = dep.hps_m[list(plan.hp_order)]
     hp_ll = _lonlat(plan, hps)
@@ -106,17 +106,24 @@ def _dumps(obj) -> str:
     return json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes) -> list[str]:
-    """Write every file of the plan into ``out_dir`` atomically; returns the file names written."""
-    names = []
-    with atomic_directory(out_dir) as tmp:
-        for u, m in enumerate(plan.missions):
-            sysid = plan.formation.sysids[u]
-            (tmp / f"uav{sysid}.waypoints").write_text(format_waypoints(m), encoding="utf-8", newline="")
-            (tmp / f"uav{sysid}.plan").write_text(format_plan(m), encoding="utf-8", newline="")
-            names += [f"uav{sysid}.waypoints", f"uav{sysid}.plan"]
-        (tmp / "manifest.json").write_text(_dumps(manifest(plan)), encoding="utf-8")
-        (tmp / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
-        (tmp / "site.geojson").write_bytes(site_bytes)
-        names += ["manifest.json", "plan.geojson", "site.geojson"]
-    return names
+def write_plan_files(plan, folder: str | Path, site_bytes: bytes) -> list[str]:
+    """Write every file of the plan into the (reserved, empty) ``folder``; returns the file names."""
+    folder, names = Path(folder), []
+    for u, m in enumerate(plan.missions):
+        sysid = plan.formation.sysids[u]
+        (folder / f"uav{sysid}.waypoints").write_text(format_waypoints(m), encoding="utf-8", newline="")
+        (folder / f"uav{sysid}.plan").write_text(format_plan(m), encoding="utf-8", newline="")
+        names += [f"uav{sysid}.waypoints", f"uav{sysid}.plan"]
+    (folder / "manifest.json").write_text(_dumps(manifest(plan)), encoding="utf-8")
+    (folder / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
+    (folder / "site.geojson").write_bytes(site_bytes)
+    return names + ["manifest.json", "plan.geojson", "site.geojson"]
+
+
+def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes, *, force: bool = False) -> list[str]:
+    """Write every file of the plan into ``out_dir`` atomically; returns the file names written.
+
+    ``out_dir`` may replace only an earlier plan (or anything with ``force``): :func:`gcs.output.reserve_dir`.
+    """
+    with reserve_dir(out_dir, force=force) as tmp:
+        return write_plan_files(plan, tmp, site_bytes)

@@ -150,12 +150,14 @@ def test_unparsable_flag_value_exits_2_naming_the_flag(capsys):
     assert "argument --cell: invalid float value: 'abc'" in capsys.readouterr().err
 
 
-def test_debug_shows_the_traceback_of_a_user_error(tmp_path, paper_doc):
+def test_debug_shows_the_traceback_of_a_user_error_and_keeps_the_exit_code(tmp_path, paper_doc, capsys):
     doc = copy.deepcopy(paper_doc)
     doc["features"] = [f for f in doc["features"] if f["properties"]["role"] != "area"]
-    from gcs.errors import SiteError
-    with pytest.raises(SiteError, match="role 'area'"):
-        main(["--debug", "site", str(_write(tmp_path, doc))])
+    for argv in (["--debug", "site", str(_write(tmp_path, doc))], ["site", str(_write(tmp_path, doc)), "--debug"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" in err and "SiteError" in err
+        assert err.splitlines()[-1].startswith("gcs: error: ") and "role 'area'" in err.splitlines()[-1]
 
 
 def test_scenario_into_a_missing_folder_exits_2_and_writes_nothing(tmp_path, capsys):

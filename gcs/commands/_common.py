@@ -1,4 +1,4 @@
-"""Flags shared by the subcommands that read a site and a configuration (DESIGN.md §3)."""
+"""Flags shared by the subcommands: the site and configuration flags (docs/cli.md), --out and --force."""
 
 from __future__ import annotations
 
@@ -39,6 +39,16 @@ def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
                        metavar=_METAVARS.get(key, key.split("_")[-1].upper() if kind is not str else "NAME"))
     p.add_argument("--home", metavar="LAT,LON", type=parse_latlon, default=None,
                    help="home (launch) point when the site has no 'home' feature")
+
+
+def add_out_flags(p: argparse.ArgumentParser, ours: str, before: str) -> None:
+    """``--out DIR`` and ``--force``: the rules of gcs.output.reserve_dir (docs/output-files.md)."""
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help=f"output folder, created with its missing parents and checked before {before}; it may "
+                        f"replace only {ours} (atomically), never the current folder or the input's folder")
+    p.add_argument("--force", action="store_true",
+                   help=f"replace --out even if it is not {ours}: its contents stay until the new output is in "
+                        "place, then are deleted")
 
 
 def parse_latlon(text: str) -> tuple[float, float]:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import LinkConfig, load_config
-from ..errors import LinkError, MissionFormatError
+from ..errors import InputError, LinkError, MissionFormatError
 from ..link import Link, connect, discover, load_key
 from ..mission.items import Mission
 from ..mission.waypoints import read_waypoints
@@ -80,7 +80,7 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
             raise MissionFormatError(f"--map {text!r}: expected SYSID=URL, e.g. 3=tcp:127.0.0.1:5780") from None
     urls = list(dict.fromkeys(list(args.connect) + list(mapped.values())))
     if not urls:
-        raise LinkError("no link given: add --connect URL (e.g. --connect tcp:127.0.0.1:5760)")
+        raise InputError("no link given: add --connect URL (e.g. --connect tcp:127.0.0.1:5760)")
     links: dict[str, Link] = {}
     try:
         for url in urls:
@@ -94,13 +94,28 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
         missing = [s for s in wanted if s not in found]
         if missing:
             lk = next(iter(links.values()))
-            raise LinkError("; ".join(lk.no_answer(s, f"no HEARTBEAT within {cfg.heartbeat_timeout_s:g} s")
-                                      .replace(f" on {lk.url}", f" on {', '.join(urls)}") for s in missing))
+            why = [(s, lk.no_answer(s, f"no HEARTBEAT within {cfg.heartbeat_timeout_s:g} s")
+                    .replace(f" on {lk.url}", f" on {', '.join(urls)}").removeprefix(f"sysid {s}: ")) for s in missing]
+            raise LinkError("; ".join(fold_notes(why, len(wanted), name_all=False)))
     except BaseException:
         for lk in links.values():
             lk.close()
         raise
     return {s: found[s] for s in wanted}, list(links.values())
+
+
+def fold_notes(notes: list[tuple[int, str]], vehicles: int, name_all: bool = True) -> list[str]:
+    """``[(sysid, text), …]`` → one line per distinct text, naming the vehicles it applies to (in first-seen order)."""
+    groups: dict[str, list[int]] = {}
+    for sysid, text in notes:
+        if sysid not in groups.setdefault(text, []):
+            groups[text].append(sysid)
+    lines = []
+    for text, sysids in groups.items():
+        who = (f"all {vehicles} vehicles" if name_all and len(sysids) == vehicles > 1 else
+               f"sysid {sysids[0]}" if len(sysids) == 1 else f"sysids {', '.join(map(str, sysids))}")
+        lines.append(f"{who}: {text}")
+    return lines
 
 
 class ProgressBars:

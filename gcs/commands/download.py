@@ -9,6 +9,7 @@ from ..link import download_mission
 from ..mission.items import Mission
 from ..mission.waypoints import write_waypoints
 from ._vehicles import ProgressBars, add_link_flags, link_config, open_links
+from ..wording import count
 
 
 def add_parser(sub) -> None:
@@ -40,5 +41,5 @@ def run(args) -> int:
     if autopilot == "ardupilot" and not items:
         autopilot = "px4"      # an empty ArduPilot mission has no home item either
     write_waypoints(Mission(tuple(items), autopilot=autopilot), out)
-    print(f"sysid {args.sysid}: {len(items)} items written to {out}")
+    print(f"sysid {args.sysid}: {count(len(items), 'item')} written to {out}")
     return 0

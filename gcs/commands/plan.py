@@ -10,7 +10,8 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..progress import ProgressBar
-from ._common import PLAN_FLAGS, add_config_flags, config_from_args
+from ..wording import count
+from ._common import PLAN_FLAGS, add_config_flags, add_out_flags, config_from_args
 
 FLAGS = PLAN_FLAGS + (
     ("--tails", "swarm", "tails", int, "number of tails K (T-UAVs) besides the head (default 4)"),
@@ -26,9 +27,10 @@ FLAGS = PLAN_FLAGS + (
 def add_parser(sub) -> None:
     p = sub.add_parser("plan", help="plan the swarm's missions for a site and write them",
                        description="Turn a site into one flyable mission per UAV: .waypoints and .plan files, "
-                                   "manifest.json, plan.geojson (DESIGN.md §4).")
+                                   "manifest.json, plan.geojson, site.geojson (docs/output-files.md). The site "
+                                   "format is docs/site-input.md.")
     p.add_argument("--area", required=True, metavar="SITE.geojson", help="the site file")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (replaced atomically)")
+    add_out_flags(p, "an earlier gcs plan", "planning")
     p.add_argument("--template", default="coverage-hover", metavar="NAME",
                    help="mission template: coverage-hover (default), survey-fast, or a .toml path")
     p.add_argument("--autopilot", default="ardupilot", choices=("ardupilot", "px4"),
@@ -44,15 +46,50 @@ def summary(plan, files: list[str], out: str, seconds: float) -> dict:
     dep, route, t = plan.deployment, plan.route, plan.template
     hover_s = t.dwell_s * dep.n_hps
     flight_s = [m_len / t.cruise_speed_m_s + hover_s for m_len in (_path_len(p) for p in plan.paths_m)]
+    legs = leg_sources(route)
     return {
         "out": out, "hps": dep.n_hps, "coverage_rate": round(dep.coverage.rate, 4),
         "covered": int(dep.coverage.covered_count), "users": int(len(plan.site.users)),
         "radius_m": round(plan.radius_m, 1), "route_length_m": round(route.length_m, 1),
         "route_steps": route.steps, "exact_steps": route.exact_steps, "planner": route.planner,
-        "method": route.method, "flight_time_s": round(max(flight_s), 1),
+        "method": route.method, "legs": legs, "flight_time_s": round(max(flight_s), 1),
         "items_per_uav": {f"uav{s}": len(m.items) for s, m in zip(plan.formation.sysids, plan.missions)},
         "separation_m": round(plan.separation_m, 2) if plan.formation.size > 1 else None, "files": files, "seconds": round(seconds, 2),
+        "launch": launch_spots(plan), "warnings": list(plan.site.warnings),
     }
+
+
+def leg_sources(route) -> dict[str, int]:
+    """How many legs came from where: ``learnt`` (Q-learning's own path), ``exact`` (--planner exact) and
+    ``fallback`` (the exact path, because Q-learning did not learn the leg and --fallback exact allowed it)."""
+    counts = {"learnt": 0, "exact": 0, "fallback": 0}
+    for leg in route.legs:
+        counts["fallback" if leg.fallback else "exact" if leg.learned_steps is None else "learnt"] += 1
+    return counts
+
+
+def launch_spots(plan) -> list[dict]:
+    """Where each UAV must stand before take-off: lat, lon and its offset from home (east, north, metres)."""
+    out = []
+    for sysid, role, (e, n) in zip(plan.formation.sysids, plan.formation.roles, plan.spots_m):
+        lon, lat = plan.site.frame.to_geodetic(float(e), float(n))
+        out.append({"sysid": int(sysid), "role": role, "lat": round(float(lat), 8), "lon": round(float(lon), 8),
+                    "east_m": round(float(e), 2), "north_m": round(float(n), 2)})
+    return out
+
+
+def route_source_text(s: dict) -> str:
+    """``7 legs learnt by qlutp*`` / ``7 legs exact (--planner exact)`` / ``2 legs learnt by qlearning, 5 ...``."""
+    legs = s["legs"]
+    parts = []
+    if legs["learnt"]:
+        parts.append(f"{count(legs['learnt'], 'leg')} learnt by {s['method']}")
+    if legs["exact"]:
+        parts.append(f"{count(legs['exact'], 'leg')} exact shortest paths (--planner exact)")
+    if legs["fallback"]:
+        parts.append(f"{count(legs['fallback'], 'leg')} exact fallback ({s['method']} did not learn "
+                     f"{'it' if legs['fallback'] == 1 else 'them'})")
+    return ", ".join(parts) or "no legs"
 
 
 def _path_len(p) -> float:
@@ -61,13 +98,27 @@ def _path_len(p) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..mission.templates import load_template
-    from ..plan import make_plan
-    from ..site import load_site
-    from ..writer import write_plan_dir
+    from ..output import reserve_dir
 
     t0 = time.perf_counter()
     cfg = config_from_args(args, FLAGS)
+    slot = reserve_dir(args.out, force=args.force, inputs=[args.area])   # before any planning
+    with slot as folder:
+        plan, files = _plan_into(args, cfg, folder)
+    s = summary(plan, files, args.out, time.perf_counter() - t0)
+    if args.json:
+        print(json.dumps(s, indent=2))
+    elif not args.quiet:
+        print(format_summary(plan, s, args.out, slot.replaces))
+    return 0
+
+
+def _plan_into(args, cfg, folder):
+    from ..mission.templates import load_template
+    from ..plan import make_plan
+    from ..site import load_site
+    from ..writer import write_plan_files
+
     template = load_template(args.template)
     bar = ProgressBar("route", unit="legs", quiet=args.quiet or args.json)
     bar.message("reading the site")
@@ -83,21 +134,32 @@ def run(args: argparse.Namespace) -> int:
     plan = make_plan(site, cfg, template, args.autopilot,
                      progress=lambda what, done, total: bar.update(done, total, label=what))
     bar.message("writing")
-    files = write_plan_dir(plan, args.out, site_bytes)
+    files = write_plan_files(plan, folder, site_bytes)
     bar.close()
-    s = summary(plan, files, args.out, time.perf_counter() - t0)
-    if args.json:
-        print(json.dumps(s, indent=2))
-    elif not args.quiet:
-        items = ", ".join(f"{k} {v}" for k, v in s["items_per_uav"].items())
-        print(f"HPs            {s['hps']} (coverage {100 * s['coverage_rate']:.1f} %: {s['covered']}/{s['users']} "
-              f"GUs within r_s = {s['radius_m']:g} m)\n"
-              f"route          {s['route_length_m']:.0f} m, {s['route_steps']} grid steps "
-              f"(exact optimum {s['exact_steps']}), {s['planner']}/{s['method']}\n"
-              f"flight time    {s['flight_time_s'] / 60:.1f} min at {plan.template.cruise_speed_m_s:g} m/s "
-              f"incl. {plan.template.dwell_s:g} s per HP\n"
-              f"items per UAV  {items}\n"
-              + (f"separation     {s['separation_m']:.1f} m between the closest two UAV paths\n"
-                 if s["separation_m"] is not None else "separation     one UAV, nothing to keep apart\n") +
-              f"wrote          {len(files)} files to {args.out}")
-    return 0
+    return plan, files
+
+
+def format_summary(plan, s: dict, out: str, replaced: str) -> str:
+    """The closing summary printed after the plan is in place."""
+    items = ", ".join(f"{k} {v}" for k, v in s["items_per_uav"].items())
+    launch = "\n".join(f"  uav{u['sysid']} ({u['role']})  {u['lat']:.7f}, {u['lon']:.7f}  "
+                       f"{_offset(u['east_m'], u['north_m'])}" for u in s["launch"])
+    return (f"HPs            {s['hps']} (coverage {100 * s['coverage_rate']:.1f} %: {s['covered']}/{s['users']} "
+            f"GUs within r_s = {s['radius_m']:g} m)\n"
+            f"route          {s['route_length_m']:.0f} m, {s['route_steps']} grid steps "
+            f"(exact optimum {s['exact_steps']}); {route_source_text(s)}\n"
+            f"flight time    {s['flight_time_s'] / 60:.1f} min at {plan.template.cruise_speed_m_s:g} m/s "
+            f"incl. {plan.template.dwell_s:g} s per HP\n"
+            f"items per UAV  {items}\n"
+            + (f"separation     {s['separation_m']:.1f} m between the closest two UAV paths\n"
+               if s["separation_m"] is not None else "separation     one UAV, nothing to keep apart\n") +
+            f"launch spots   place each UAV on its spot before take-off (lat, lon; offset from home)\n{launch}\n"
+            f"wrote          {count(len(s['files']), 'file')} to {out}"
+            + (f" (replacing {replaced})" if replaced else ""))
+
+
+def _offset(east: float, north: float) -> str:
+    if abs(east) < 0.005 and abs(north) < 0.005:
+        return "at home"
+    return (f"{abs(east):.1f} m {'east' if east >= 0 else 'west'}, "
+            f"{abs(north):.1f} m {'north' if north >= 0 else 'south'} of home")

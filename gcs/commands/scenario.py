@@ -6,6 +6,7 @@ import argparse
 import json
 
 from ..output import write_atomic
+from ..wording import count
 
 
 def add_parser(sub) -> None:
@@ -43,5 +44,5 @@ def run(args: argparse.Namespace) -> int:
         band = sum(120.0 <= o.height_m <= 180.0 for o in site.obstacles)
         print(f"wrote {args.out}: area {site.area.area / 1e6:.3f} km², {len(site.users)} users, "
               f"{len(site.obstacles)} buildings ({tall} above 180 m, {band} in 120–180 m), "
-              f"{len(site.nofly)} no-fly zone(s), home {site.home_lat:.7f},{site.home_lon:.7f}")
+              f"{count(len(site.nofly), 'no-fly zone')}, home {site.home_lat:.7f},{site.home_lon:.7f}")
     return 0

@@ -8,7 +8,7 @@ import time
 
 from ..errors import GcsError, UploadError
 from ..link import download_mission, upload_mission, verify_mission
-from ._vehicles import ProgressBars, add_link_flags, link_config, open_links, read_plan_uavs
+from ._vehicles import ProgressBars, add_link_flags, fold_notes, link_config, open_links, read_plan_uavs
 
 
 def add_parser(sub) -> None:
@@ -41,14 +41,14 @@ def rewrite_summary(rewrites) -> str:
 def upload_one(link, uav, bars: ProgressBars) -> dict:
     """Upload, read back and verify one UAV; a row of the table (never raises a GcsError)."""
     row = {"sysid": uav.sysid, "role": uav.role, "url": link.url, "items": len(uav.mission.items),
-           "upload_s": None, "status": "", "ok": False, "notes": ""}
+           "upload_s": None, "status": "", "ok": False, "notes": []}
     items = uav.mission.items
     t0 = time.monotonic()
     try:
         res = upload_mission(link, uav.sysid, items,
                              progress=lambda done, total: bars.update(uav.sysid, done, total, "uploading"))
         row["upload_s"] = time.monotonic() - t0
-        row["notes"] = "; ".join(res.warnings)
+        row["notes"] = list(dict.fromkeys(res.warnings))
         upload_error = None
     except UploadError as exc:
         upload_error = str(exc)
@@ -105,10 +105,12 @@ def run(args) -> int:
         up = f"{r['upload_s']:.2f} s" if r["upload_s"] is not None else "-"
         print(f"{u.sysid:>5}  {u.role:<4}  {r['items']:>5}  {up:>7}  {r['url']:<24}  "
               f"{'ok' if r['ok'] else 'FAILED'}: {r['status'].removeprefix(f'sysid {u.sysid}: ')}")
-        if r["notes"]:
-            print(f"{'':>7}note: {r['notes']}")
-        if r["ok"] and r.get("rewrites") and not args.quiet:
-            print(f"{'':>7}kept as {autopilot} stores them: {r['rewrites']}")
+    notes = [(u.sysid, f"note: {note}") for u in uavs for note in rows[u.sysid]["notes"]]
+    if not args.quiet:
+        notes += [(u.sysid, f"kept as {autopilot} stores them: {rows[u.sysid]['rewrites']}")
+                  for u in uavs if rows[u.sysid]["ok"] and rows[u.sysid].get("rewrites")]
+    for line in fold_notes(notes, len(uavs)):
+        print(line)
     failed = [rows[u.sysid]["status"] for u in uavs if not rows[u.sysid]["ok"]]
     for text in failed:
         print(f"gcs: error: {text}", file=sys.stderr, flush=True)

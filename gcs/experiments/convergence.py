@@ -30,7 +30,7 @@ from ..errors import UnreachableError
 from ..grid import Grid
 from ..output import write_atomic
 from ..progress import ProgressBar
-from ._args import check_seeds, trajectory_config
+from ._args import add_out_flags, check_seeds, reserve_out, trajectory_config
 
 from ..trajectory.qlearning import METHODS, LegResult, train_leg
 
@@ -178,7 +178,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                               description="Train every leg of the paper's scenario (7 legs per seed) with "
                               "qlearning, qlutp and qlutp* and write DIR/convergence.csv (method,seed,leg,episode,"
                               "steps) and DIR/convergence.png (steps per episode, median and IQR).")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_out_flags(p)
     p.add_argument("--seeds", type=int, default=10, metavar="S", help="scenario seeds 0..S-1 (default 10)")
     p.add_argument("--episodes", type=int, default=None, metavar="E", help="episode budget (default 40)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -191,13 +191,13 @@ def run(args: argparse.Namespace) -> int:
     check_seeds(args)
     cfg = trajectory_config(args)
     total = args.seeds * len(METHODS) * (N_HPS + 1)
-    bar = ProgressBar("convergence", total, "legs", quiet=getattr(args, "quiet", False))
-
-    rows, optimum = convergence_rows(args.seeds, cfg, on_leg=bar.tick)
-    bar.close()
+    with reserve_out(args, "convergence", ("convergence.csv", "convergence.png")) as tmp:
+        bar = ProgressBar("convergence", total, "legs", quiet=getattr(args, "quiet", False))
+        rows, optimum = convergence_rows(args.seeds, cfg, on_leg=bar.tick)
+        bar.close()
+        write_csv(tmp / "convergence.csv", rows)
+        plot(tmp / "convergence.png", rows, cfg.episodes, optimum)
     out = Path(args.out)
-    write_csv(out / "convergence.csv", rows)
-    plot(out / "convergence.png", rows, cfg.episodes, optimum)
     if not getattr(args, "quiet", False):
         print(f"wrote {out / 'convergence.csv'} ({len(rows)} rows) and {out / 'convergence.png'}")
     return 0

@@ -32,13 +32,14 @@ import numpy as np
 
 from ..output import write_atomic
 from ..progress import ProgressBar
-from ._args import check_seeds
+from ._args import add_out_flags, check_seeds, reserve_out
 from ..config import DeployConfig
 from ..deploy import coverage_sweep, required_covered
 
 CSV_COLUMNS = ("method", "users", "hps", "seed", "rate")
 SUMMARY_COLUMNS = ("method", "users", "runs", "rate_at_6", "hps_to_90", "unreached", "exact_hps_to_90")
 METHODS = ("kmeans", "greedy", "exact")
+FILES = ("coverage.csv", "coverage.png", "summary.csv")
 SIDE_M = 2000.0
 RADIUS_M = 500.0
 USERS = (30, 35, 40, 45, 50)
@@ -160,7 +161,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``coverage`` under ``gcs experiment``."""
     p = subparsers.add_parser("coverage", help="Fig. 3: coverage rate vs number of HPs, per method",
                               description=__doc__.split("\n\n")[1] if __doc__ else None)
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_out_flags(p)
     p.add_argument("--seeds", type=int, default=20, metavar="S", help="seeds 0..S-1 per M (default 20)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), metavar="METHOD",
                    help="HP methods among kmeans, greedy, exact (default: all three)")
@@ -175,15 +176,15 @@ def run(args: argparse.Namespace) -> int:
     methods = list(dict.fromkeys(args.methods))
     quiet = getattr(args, "quiet", False)
     total = len(USERS) * args.seeds * len(methods)
-    bar = ProgressBar("coverage", total, "runs", quiet=quiet)
-
-    rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=bar.tick)
-    bar.close()
-    summary = summarise(rows, fewest, methods)
+    with reserve_out(args, "coverage", FILES) as tmp:
+        bar = ProgressBar("coverage", total, "runs", quiet=quiet)
+        rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=bar.tick)
+        bar.close()
+        summary = summarise(rows, fewest, methods)
+        write_csv(tmp / "coverage.csv", rows)
+        write_summary(tmp / "summary.csv", summary)
+        plot(tmp / "coverage.png", rows, methods)
     out = Path(args.out)
-    write_csv(out / "coverage.csv", rows)
-    write_summary(out / "summary.csv", summary)
-    plot(out / "coverage.png", rows, methods)
     if not quiet:
         print(f"{'method':<8} {'M':>4} {'Υ at N=6':>9} {'HPs to 90%':>11} {'unreached':>9} {'exact':>6}")
         for method, m, _runs, r6, h, un, ex in summary:

@@ -38,11 +38,11 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..config import DeployConfig, GridConfig, TrajectoryConfig
-from ..errors import ConfigError, InputError, UnreachableError
+from ..errors import ConfigError, UnreachableError
 from ..grid import Grid
 from ..output import write_atomic
 from ..progress import ProgressBar
-from ._args import check_seeds, trajectory_config
+from ._args import add_out_flags, check_seeds, reserve_out, trajectory_config
 from ..trajectory.qlearning import METHODS as LEARNT, train_leg
 
 CSV_COLUMNS = ("method", "hps", "seed", "steps", "length_m", "reached")
@@ -305,7 +305,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``trajectory`` under ``gcs experiment``."""
     p = subparsers.add_parser("trajectory", help="Fig. 5: tour length of qlearning, qlutp, qlutp*, exact",
                               description=__doc__.split("\n\n")[1] if __doc__ else None)
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_out_flags(p)
     p.add_argument("--seeds", type=int, default=10, metavar="S", help="scenario seeds 0..S-1 (default 10)")
     p.add_argument("--hps-sets", type=_hps_sets, default=HPS_SETS, metavar="N,N,..",
                    help="numbers of HPs to plan for (default 4,6,8)")
@@ -321,20 +321,15 @@ def run(args: argparse.Namespace) -> int:
     cfg = trajectory_config(args)
     quiet = getattr(args, "quiet", False)
     total = args.seeds * len(args.hps_sets) * len(METHODS)
-    bar = ProgressBar("trajectory", total, "tours", quiet=quiet)
-
-    results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, on_tour=bar.tick)
-    bar.close()
-    if not results:
-        raise UnreachableError("experiment trajectory: no tour could be planned: " + "; ".join(skipped))
+    with reserve_out(args, "trajectory", ("trajectory.csv", "trajectory.png")) as tmp:
+        bar = ProgressBar("trajectory", total, "tours", quiet=quiet)
+        results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, on_tour=bar.tick)
+        bar.close()
+        if not results:
+            raise UnreachableError("experiment trajectory: no tour could be planned: " + "; ".join(skipped))
+        write_csv(tmp / "trajectory.csv", results)
+        plot(tmp / "trajectory.png", results)
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the directory ({exc.strerror}); choose a writable path") \
-            from None
-    write_csv(out / "trajectory.csv", results)
-    plot(out / "trajectory.png", results)
     if not quiet:
         for note in skipped:
             print(f"warning: skipped {note}", file=sys.stderr)

@@ -41,6 +41,7 @@ from ..radio import a2a_range_m, a2g_rate_bps, received_power_dbm
 from ..swarm import min_path_separation_m
 from .geometry import obstacle_clearance
 from .load import LAND_COMMANDS, C, PlanData, path_length_m, read_plan_dir
+from ..wording import count
 
 TOL_M = 0.02
 
@@ -94,7 +95,7 @@ def check_files(d: PlanData) -> CheckResult:
         if np.all(np.isfinite(u.home_m)) and np.hypot(*(u.home_m - u.launch_m)) > 1.0:
             bad.append(f"uav{u.sysid}: home item {np.hypot(*(u.home_m - u.launch_m)):.1f} m from its launch spot")
     files = 2 * len(d.uavs)
-    return CheckResult("files", not bad, f"{files} mission files agree" if not bad else f"{len(bad)} mismatches",
+    return CheckResult("files", not bad, f"{files} mission files agree" if not bad else count(len(bad), "mismatch"),
                        "; ".join(bad[:6]) or "each .plan holds the same items as its .waypoints")
 
 
@@ -212,7 +213,7 @@ def check_coverage(d: PlanData, covered: np.ndarray) -> CheckResult:
     loiters = head.nav_m[head.loiter_mask]
     notes = []
     if len(loiters) != len(d.hps_m):
-        notes.append(f"the head loiters {len(loiters)} times for {len(d.hps_m)} HPs")
+        notes.append(f"the head loiters {count(len(loiters), 'time')} for {count(len(d.hps_m), 'HP')}")
     else:
         off = np.linalg.norm(loiters[:, :2] - d.hps_m[:, :2], axis=1)
         notes += [f"the head's loiter {k + 1} is {off[k]:.1f} m from HP {k + 1}" for k in np.flatnonzero(off > 1.0)]
