@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..progress import ProgressBar
 from ..wording import count
-from ._common import PLAN_FLAGS, add_config_flags, add_out_flags, config_from_args
+from ._common import PLAN_FLAGS, add_config_flags, add_out_flags, add_site_flags, config_from_args
 
 FLAGS = PLAN_FLAGS + (
     ("--tails", "swarm", "tails", int, "number of tails K (T-UAVs) besides the head (default 4)"),
@@ -37,6 +37,7 @@ def add_parser(sub) -> None:
                    help="item layout: ardupilot (item 0 is home, default) or px4")
     p.add_argument("--json", action="store_true", help="print the closing summary as JSON")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_site_flags(p)
     add_config_flags(p, FLAGS)
     p.set_defaults(func=run)
 
@@ -122,7 +123,8 @@ def _plan_into(args, cfg, folder):
     template = load_template(args.template)
     bar = ProgressBar("route", unit="legs", quiet=args.quiet or args.json)
     bar.message("reading the site")
-    site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed)
+    site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed,
+                     repair=not args.strict)
     try:
         site_bytes = Path(args.area).read_bytes()
     except OSError as exc:
