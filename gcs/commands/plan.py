@@ -21,6 +21,10 @@ FLAGS = PLAN_FLAGS + (
     ("--episodes", "trajectory", "episodes", int, "Q-learning episode budget per leg (default 40)"),
     ("--fallback", "trajectory", "fallback", str, "none (default) or exact: use the exact path for a leg "
                                                  "Q-learning did not learn"),
+    ("--boundary", "site", "boundary", str, "flight boundary of every leg of every UAV: none (default: only "
+                                            "obstacles and no-fly zones; a warning gives the share flown outside "
+                                            "the area), area, or M = the area grown by M metres; the launch zone "
+                                            "around home is always allowed"),
 )
 
 
@@ -67,7 +71,7 @@ def summary(plan, files: list[str], out: str, seconds: float) -> dict:
         "flight_time_s": round(max(times), 1),
         "items_per_uav": items,
         "separation_m": round(plan.separation_m, 2) if plan.formation.size > 1 else None, "files": files, "seconds": round(seconds, 2),
-        "launch": launch_spots(plan), "warnings": list(plan.site.warnings),
+        "launch": launch_spots(plan), "warnings": list(plan.site.warnings) + list(plan.notes),
     }
     if len(plan.sorties) > 1:
         out_d["sorties"] = {"count": len(plan.sorties), "method": plan.split.method,
@@ -124,6 +128,9 @@ def run(args: argparse.Namespace) -> int:
     with slot as folder:
         plan, files = _plan_into(args, cfg, folder)
     s = summary(plan, files, args.out, time.perf_counter() - t0)
+    if not args.quiet and not args.json:
+        for w in plan.notes:
+            print(f"warning: {w}", file=sys.stderr)
     if args.json:
         print(json.dumps(s, indent=2))
     elif not args.quiet:
