@@ -9,7 +9,7 @@ from pathlib import Path
 
 from .dialect import mavlink2 as m
 from .faults import FailMode, FaultConfig
-from .fleet import Fleet, FleetConfig
+from .fleet import Fleet, FleetConfig, plan_spots
 from .vehicle import Timing, VehicleConfig
 
 
@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
                                 description="Mock ArduPilot/PX4 vehicles speaking MAVLink 2 (mission protocol, "
                                             "faults, signing, kinematic flight).")
     p.add_argument("--vehicles", type=int, default=1, help="number of vehicles (default 1)")
+    p.add_argument("--plan", type=Path, metavar="DIR",
+                   help="one vehicle per UAV of a `gcs plan` directory, with its sysid, at its launch spot "
+                        "(and the plan's autopilot unless --autopilot says otherwise)")
     p.add_argument("--base-port", type=int, default=5760,
                    help="vehicle i listens on base+10·i (default 5760); 0 = free ports, see --ports-file")
     p.add_argument("--sysid-base", type=int, default=1, help="sysid of vehicle 0 (default 1)")
@@ -64,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument("--ports-file", type=Path, help="write the chosen ports as JSON here once listening")
     p.add_argument("--max-items", type=int, default=650, help="mission capacity incl. home (default 650)")
-    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot")
+    p.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,
+                   help="autopilot to play (default: the plan's, else ardupilot)")
     p.add_argument("--state-dir", type=Path, help="keep missions here across restarts")
     p.add_argument("--home", type=_home, default=VehicleConfig().home, help="LAT,LON,ALT_M of vehicle 0")
     p.add_argument("--loss", type=_prob, default=0.0, help="packet loss probability, each direction")
@@ -78,25 +82,53 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MAV_MISSION_RESULT sent by the *ErrorAck modes (default ERROR)")
     p.add_argument("--signing-key", type=_key, help="MAVLink 2 signing key, 64 hex characters")
     p.add_argument("--require-signing", action="store_true", help="ignore unsigned packets (needs --signing-key)")
-    p.add_argument("--speedup", type=float, default=1.0, help="flight time acceleration (default 1)")
+    p.add_argument("--speedup", type=float, default=1.0,
+                   help="simulated time acceleration: flight, warm-up, auto-disarm (default 1)")
     p.add_argument("--boot-s", type=float, default=3.0, help="seconds spent in BOOT (default 3)")
+    p.add_argument("--warmup-s", type=float, default=38.0,
+                   help="simulated seconds after boot before arming is possible (default 38, as ArduCopter SITL)")
+    p.add_argument("--param", metavar="NAME=VALUE", action="append", default=[], type=_param,
+                   help="start with this parameter value (repeatable), e.g. DISARM_DELAY=0")
+    p.add_argument("--permissive", action="store_true",
+                   help="the old mock: telemetry unasked, no warm-up, no auto-disarm, arm in any mode")
     p.add_argument("--upload-timeout-s", type=float, default=8.0, help="vehicle gives up an upload after this")
     p.add_argument("--rerequest-s", type=float, default=1.0, help="vehicle re-requests an item after this")
     return p
 
 
+def _param(text: str) -> tuple[str, float]:
+    try:
+        name, value = text.split("=", 1)
+        return name.strip().upper(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--param: expected NAME=VALUE (e.g. DISARM_DELAY=10), got {text!r}") from None
+
+
 def config_from_args(a: argparse.Namespace) -> FleetConfig:
+    spots, autopilot = (), a.autopilot or "ardupilot"
+    if a.plan is not None:
+        try:
+            plan_autopilot, spots = plan_spots(a.plan)
+        except ValueError as exc:
+            raise SystemExit(f"sitl_mock: --plan: {exc}") from None
+        autopilot = a.autopilot or plan_autopilot
+    params = dict(a.param)
+    from .params import ARDUCOPTER_PARAMS
+    unknown = [k for k in params if k not in ARDUCOPTER_PARAMS]
+    if unknown:
+        raise SystemExit(f"sitl_mock: --param: unknown parameter {unknown[0]}; known: {', '.join(ARDUCOPTER_PARAMS)}")
     if a.require_signing and a.signing_key is None:
         raise SystemExit("sitl_mock: --require-signing needs --signing-key HEX")
     if a.vehicles < 1 or not 1 <= a.sysid_base <= 255 - a.vehicles + 1:
         raise SystemExit("sitl_mock: --vehicles must be >= 1 and sysids must stay within 1..255")
-    vc = VehicleConfig(autopilot=a.autopilot, max_items=a.max_items, home=a.home, boot_s=a.boot_s,
+    vc = VehicleConfig(autopilot=autopilot, warmup_s=a.warmup_s, params=params, permissive=a.permissive,
+                       max_items=a.max_items, home=a.home, boot_s=a.boot_s,
                        speedup=a.speedup, signing_key=a.signing_key, require_signing=a.require_signing,
                        faults=FaultConfig(a.loss, a.duplicate, a.reorder, a.latency_ms, a.seed),
                        fail=a.fail, fail_ack=a.fail_ack, state_dir=a.state_dir,
                        timing=Timing(rerequest_s=a.rerequest_s, upload_timeout_s=a.upload_timeout_s))
-    return FleetConfig(vehicles=a.vehicles, base_port=a.base_port, sysid_base=a.sysid_base, udp=a.udp,
-                       host=a.host, vehicle=vc)
+    return FleetConfig(vehicles=len(spots) or a.vehicles, base_port=a.base_port, sysid_base=a.sysid_base,
+                       udp=a.udp, host=a.host, vehicle=vc, spots=spots)
 
 
 def main(argv: list[str] | None = None) -> int:

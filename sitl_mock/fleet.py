@@ -30,6 +30,23 @@ class FleetConfig:
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     #: east offset between the homes of consecutive vehicles (m), so a swarm does not share one spot
     home_spacing_m: float = 5.0
+    #: (sysid, lat, lon) of each vehicle, e.g. a plan's launch spots (:func:`plan_spots`); overrides the above
+    spots: tuple[tuple[int, float, float], ...] = ()
+
+
+def plan_spots(directory: str | Path) -> tuple[str, tuple[tuple[int, float, float], ...]]:
+    """(autopilot, (sysid, lat, lon) per UAV) of a ``gcs plan`` directory's manifest.json."""
+    d = Path(directory)
+    try:
+        man = json.loads((d / "manifest.json").read_text(encoding="utf-8"))
+        spots = tuple((int(u["sysid"]), float(u["launch"]["lat"]), float(u["launch"]["lon"])) for u in man["uavs"])
+    except FileNotFoundError:
+        raise ValueError(f"{d}: no manifest.json — give a directory written by `gcs plan --out DIR`") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{d}/manifest.json: cannot read the UAVs' sysid and launch spot ({exc})") from None
+    if not spots:
+        raise ValueError(f"{d}/manifest.json lists no UAVs")
+    return str(man.get("mission", {}).get("autopilot", "ardupilot")), spots
 
 
 class Fleet:
@@ -38,11 +55,12 @@ class Fleet:
     def __init__(self, cfg: FleetConfig) -> None:
         self.cfg = cfg
         self.vehicles: list[Vehicle] = []
-        for i in range(cfg.vehicles):
-            lat, lon, alt = cfg.vehicle.home
-            dlon = cfg.home_spacing_m * i / (111319.49 * math.cos(math.radians(lat)))
-            vc = dataclasses.replace(cfg.vehicle, sysid=cfg.sysid_base + i, home=(lat, lon + dlon, alt))
-            self.vehicles.append(Vehicle(vc))
+        lat, lon, alt = cfg.vehicle.home
+        spots = cfg.spots or tuple(
+            (cfg.sysid_base + i, lat, lon + cfg.home_spacing_m * i / (111319.49 * math.cos(math.radians(lat))))
+            for i in range(cfg.vehicles))
+        for sysid, s_lat, s_lon in spots:
+            self.vehicles.append(Vehicle(dataclasses.replace(cfg.vehicle, sysid=sysid, home=(s_lat, s_lon, alt))))
         self.ports: list[int] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None

@@ -1,7 +1,7 @@
 """Kinematic flight of a mission: takeoff, straight legs at the mission speed, loiter time, land.
 
-Speeds are ArduCopter's defaults (WPNAV_SPEED 10 m/s, WPNAV_SPEED_UP 2.5 m/s, WPNAV_SPEED_DN
-1.5 m/s, LAND_SPEED 0.5 m/s below 10 m) unless a DO_CHANGE_SPEED sets the horizontal speed;
+Speeds are the vehicle's parameters (ArduCopter's defaults: WPNAV_SPEED 10 m/s, WPNAV_SPEED_UP 2.5 m/s,
+WPNAV_SPEED_DN 1.5 m/s, LAND_SPEED 0.5 m/s below 10 m) unless a DO_CHANGE_SPEED sets the horizontal speed;
 a waypoint counts as reached within WPNAV_RADIUS (2 m).  Positions are propagated on a local
 flat-earth tangent (good to centimetres over a few kilometres), in simulated seconds
 (wall-clock × speedup).
@@ -40,12 +40,14 @@ class MissionFlight:
     """Flies ``items`` (seq 0 = home) from ``start_seq``; call :meth:`step` with simulated seconds."""
 
     def __init__(self, items: list[Item], home: tuple[float, float, float], pose: Pose, start_seq: int = 1,
-                 px4: bool = False) -> None:
+                 px4: bool = False, *, speed_m_s: float = SPEED_M_S, up_m_s: float = UP_M_S,
+                 down_m_s: float = DOWN_M_S, land_m_s: float = LAND_M_S, rtl_alt_m: float = RTL_ALT_M) -> None:
         self.items = items
         self.home = home
         self.pose = pose
         self.seq = max(start_seq, 0 if px4 else 1)
-        self.speed_m_s = SPEED_M_S
+        self.speed_m_s = speed_m_s
+        self.up_m_s, self.down_m_s, self.land_m_s, self.rtl_alt_m = up_m_s, down_m_s, land_m_s, rtl_alt_m
         self.hold_left_s: float | None = None
         self.reached: list[int] = []     # MISSION_ITEM_REACHED to report
         self.landed = False
@@ -83,7 +85,7 @@ class MissionFlight:
         if it.command in (m.MAV_CMD_NAV_LAND, m.MAV_CMD_NAV_VTOL_LAND):
             alt = self.pose.alt_m
         if it.command == m.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            lat, lon, alt = self.home[0], self.home[1], max(self.pose.alt_m, RTL_ALT_M)
+            lat, lon, alt = self.home[0], self.home[1], max(self.pose.alt_m, self.rtl_alt_m)
         if it.command in (m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_VTOL_TAKEOFF):
             lat, lon = self.pose.lat, self.pose.lon
         return lat, lon, alt
@@ -96,7 +98,7 @@ class MissionFlight:
         du = alt - p.alt_m
         dist = math.hypot(dn, de)
         step_h = min(dist, self.speed_m_s * dt)
-        step_v = max(-DOWN_M_S * dt, min(UP_M_S * dt, du))
+        step_v = max(-self.down_m_s * dt, min(self.up_m_s * dt, du))
         if dist > 1e-9:
             p.lat += dn * step_h / dist / k
             p.lon += de * step_h / dist / (k * math.cos(math.radians(p.lat)))
@@ -158,7 +160,7 @@ class MissionFlight:
         if far:
             self._move_to(lat, lon, alt, h)
             return False
-        rate = LAND_M_S if p.alt_m <= 10.0 else DOWN_M_S
+        rate = self.land_m_s if p.alt_m <= 10.0 else self.down_m_s
         step = min(p.alt_m, rate * h)
         p.alt_m -= step
         p.vn = p.ve = 0.0

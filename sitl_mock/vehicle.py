@@ -7,15 +7,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .copter import MODES as COPTER_MODES, Copter
 from .dialect import SignatureChecker, mavlink2 as m, signing_now
 from .faults import FaultConfig, FailMode
 from .flight import MissionFlight, Pose
 from .mission_server import FailState, MissionServer
+from .params import ParamTable
 from .storage import FENCE, MISSION, RALLY, Item, home_item, load_state, save_state
-
-#: ArduCopter flight modes (custom_mode) the mock knows
-COPTER_MODES = {name: getattr(m, f"COPTER_MODE_{name}") for name in ("STABILIZE", "AUTO", "GUIDED", "LOITER",
-                                                                      "RTL", "LAND")}
+from .streams import PERMISSIVE_RATES_HZ, PX4_DEFAULT_RATES_HZ, LinkStreams, telemetry
+from .warmup import PREARM_PERIOD_S, Warmup
 PX4_AUTO_MISSION = (4 << 16) | (4 << 24)   # main mode AUTO, sub mode MISSION
 _TYPES = {MISSION: "mission", FENCE: "fence", RALLY: "rally"}
 
@@ -49,6 +49,12 @@ class VehicleConfig:
     fail_ack: int = m.MAV_MISSION_ERROR
     state_dir: Path | None = None
     timing: Timing = field(default_factory=Timing)
+    #: simulated seconds after boot before arming is possible (ArduCopter SITL: ~38 s)
+    warmup_s: float = 38.0
+    #: parameter values other than ArduCopter's defaults (sitl_mock/params.py)
+    params: dict = field(default_factory=dict)
+    #: the mock's old ways: telemetry unasked, no warm-up, no auto-disarm, arm in any mode, AUTO + arm flies
+    permissive: bool = False
 
 
 class Vehicle:
@@ -77,10 +83,21 @@ class Vehicle:
         self.mode = COPTER_MODES["STABILIZE"] if self.autopilot != "px4" else 0
         self.current_seq = 0 if self.autopilot == "px4" else 1
         self.pose = Pose(*cfg.home[:2], 0.0)
-        self.flight: MissionFlight | None = None
+        self.flight: MissionFlight | None = None      # the mission, once started (AUTO)
+        self.override: MissionFlight | None = None    # LAND / RTL flown outside the mission
         self.reached_log: list[int] = []
-        self._t_hb = self._t_pos = self._t_flush = -math.inf
-        self._t_sim = None
+        #: (simulated s since boot, event): "armed", "mission start", "disarmed: <why>" — for tests
+        self.events: list[tuple[float, str]] = []
+        self.params = ParamTable.ardupilot(cfg.params)
+        #: the streams of a link after each of its requests (for tests)
+        self.stream_requests: list[list[str]] = []
+        self.copter = Copter(self)
+        self.sim_t = 0.0                  # simulated seconds since boot
+        self._t_last = self.t0
+        self._ground_since: float | None = None
+        self._prearm_t = PREARM_PERIOD_S / 2   # ArduCopter's first pre-arm report comes after half a period
+        self._warm_announced = False
+        self._t_hb = self._t_flush = -math.inf
         self.received = 0
 
     # ------------------------------------------------------------------ storage glue
@@ -122,7 +139,10 @@ class Vehicle:
         chan.send(msg)
 
     def attach(self, chan) -> None:
-        """A ground station connected: greet it with a HEARTBEAT at once (then at 1 Hz)."""
+        """A ground station connected: greet it with a HEARTBEAT at once (then at 1 Hz); no streams yet."""
+        rates = (PERMISSIVE_RATES_HZ if self.cfg.permissive else PX4_DEFAULT_RATES_HZ if self.autopilot == "px4"
+                 else {})
+        chan.streams = LinkStreams.with_rates(rates)
         self.channels.append(chan)
         chan.send(self._heartbeat(time.monotonic()))
 
@@ -131,7 +151,11 @@ class Vehicle:
             chan.send(msg)
 
     def statustext(self, chan, severity: int, text: str) -> None:
-        self.send(chan, m.MAVLink_statustext_message(severity, text.encode()[:50]))
+        msg = m.MAVLink_statustext_message(severity, text.encode()[:50])
+        self.broadcast(msg) if chan is None else self.send(chan, msg)
+
+    def log_event(self, what: str) -> None:
+        self.events.append((self.sim_t, what))
 
     def receive(self, msg, chan) -> None:
         """Handle one incoming message (already through the fault layer)."""
@@ -144,6 +168,12 @@ class Vehicle:
         kind = msg.get_type()
         target = getattr(msg, "target_system", None)
         if target not in (None, 0, self.sysid):
+            return
+        if self.params.handle(msg, chan.send, self.broadcast):
+            return
+        if kind == "REQUEST_DATA_STREAM":
+            chan.streams.request_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
+            self.stream_requests.append(sorted(chan.streams.intervals))
             return
         mtype = getattr(msg, "mission_type", MISSION)
         if kind.startswith("MISSION_") and kind not in ("MISSION_SET_CURRENT", "MISSION_ACK", "MISSION_CLEAR_ALL") \
@@ -171,7 +201,41 @@ class Vehicle:
         elif kind == "COMMAND_LONG":
             self._command(msg, chan)
         elif kind == "SET_MODE":
-            self._set_mode(msg.custom_mode)
+            self._set_mode(msg.custom_mode, chan)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def airborne(self) -> bool:
+        return self.pose.alt_m > 0.05
+
+    def warmup(self) -> Warmup:
+        return Warmup(0.0 if self.cfg.permissive else self.cfg.warmup_s, self.sim_t)
+
+    def flight_rates(self) -> dict:
+        """Speeds of the kinematic flight from the parameters (cm -> m)."""
+        p = self.params
+        return {"speed_m_s": p["WPNAV_SPEED"] / 100, "up_m_s": p["WPNAV_SPEED_UP"] / 100,
+                "down_m_s": p["WPNAV_SPEED_DN"] / 100, "land_m_s": p["LAND_SPEED"] / 100,
+                "rtl_alt_m": p["RTL_ALT"] / 100, "px4": self.autopilot == "px4"}
+
+    def set_armed(self, armed: bool, text: str) -> None:
+        """Arm or disarm (with ArduPilot's STATUSTEXT); disarming ends any flight."""
+        if armed == self.armed:
+            return
+        self.armed = armed
+        self._ground_since = self.sim_t if armed else None
+        self.log_event("armed" if armed else f"disarmed: {text}")
+        if self.autopilot != "px4":
+            self.statustext(None, m.MAV_SEVERITY_INFO, text)
+        if not armed:
+            self.override = None
+            if self.flight is not None and not self.flight.done:
+                self.flight = None         # an interrupted mission (a finished one stays COMPLETE)
+            self.pose.vn = self.pose.ve = self.pose.vd = 0.0
+
+    def disarm(self, why: str = "Disarming motors") -> None:
+        """Disarm now, wherever the vehicle is (a test's emergency motor stop; the pose stays where it was)."""
+        self.set_armed(False, why)
 
     # ------------------------------------------------------------------ commands
     def _ack_cmd(self, chan, msg, result: int) -> None:
@@ -187,9 +251,12 @@ class Vehicle:
         self.broadcast(self._mission_current())
         return True
 
-    def _set_mode(self, custom_mode: int) -> None:
+    def _set_mode(self, custom_mode: int, chan=None) -> bool:
+        if self.autopilot != "px4":
+            return self.copter.set_mode(int(custom_mode), chan)
         self.mode = int(custom_mode)
         self._maybe_start()
+        return True
 
     def _auto(self) -> bool:
         return self.mode == (PX4_AUTO_MISSION if self.autopilot == "px4" else COPTER_MODES["AUTO"])
@@ -197,19 +264,29 @@ class Vehicle:
     def _command(self, msg, chan) -> None:
         c, A = msg.command, m.MAV_RESULT_ACCEPTED
         now = time.monotonic()
-        if c == m.MAV_CMD_COMPONENT_ARM_DISARM:
+        if c == m.MAV_CMD_SET_MESSAGE_INTERVAL:
+            ok = chan.streams.set_message_interval(msg.param1, msg.param2)
+            self.stream_requests.append(sorted(chan.streams.intervals))
+            self._ack_cmd(chan, msg, A if ok else m.MAV_RESULT_DENIED)
+            return
+        if self.autopilot != "px4":
+            result = self.copter.command(msg, chan, now)
+            if result is not None:
+                self._ack_cmd(chan, msg, result)
+                return
+        if c == m.MAV_CMD_COMPONENT_ARM_DISARM:          # PX4 (sitl_mock/px4 behaviours: issue 15 point 3)
             if msg.param1 >= 0.5:
                 if self.booting(now):
                     self._ack_cmd(chan, msg, m.MAV_RESULT_TEMPORARILY_REJECTED)
                     return
-                self.armed = True
+                self.set_armed(True, "")
                 self._maybe_start()
             else:
                 if self.flight is not None and not self.flight.landed and self.pose.alt_m > 0.1 \
                         and msg.param2 != 21196:
                     self._ack_cmd(chan, msg, m.MAV_RESULT_DENIED)
                     return
-                self.armed, self.flight = False, None
+                self.set_armed(False, "")
             self._ack_cmd(chan, msg, A)
         elif c == m.MAV_CMD_DO_SET_MODE:
             self._set_mode(int(msg.param2))
@@ -217,7 +294,7 @@ class Vehicle:
         elif c == m.MAV_CMD_MISSION_START:
             if int(msg.param1) > 0:
                 self.current_seq = int(msg.param1)
-            self.mode = PX4_AUTO_MISSION if self.autopilot == "px4" else COPTER_MODES["AUTO"]
+            self.mode = PX4_AUTO_MISSION
             self._maybe_start(force=True)
             self._ack_cmd(chan, msg, A)
         elif c == m.MAV_CMD_DO_SET_MISSION_CURRENT:
@@ -233,21 +310,23 @@ class Vehicle:
             self._ack_cmd(chan, msg, m.MAV_RESULT_UNSUPPORTED)
 
     def _maybe_start(self, force: bool = False) -> None:
-        """Start the mission when armed in AUTO (or on MISSION_START)."""
+        """PX4: start the mission when armed in AUTO.MISSION (or on MISSION_START)."""
         if not (self.armed and self._auto()) or (self.flight is not None and not force):
             return
-        start = self.current_seq
-        self.flight = MissionFlight(self.items[MISSION], self.cfg.home, self.pose, start,
-                                    px4=self.autopilot == "px4")
-        self._t_sim = time.monotonic()
+        self.flight = MissionFlight(self.items[MISSION], self.cfg.home, self.pose, self.current_seq,
+                                    **self.flight_rates())
+        self.log_event("mission start")
 
-    # ------------------------------------------------------------------ periodic
+    # ------------------------------------------------------------------ messages
     def _heartbeat(self, now: float):
+        if self.autopilot != "px4":
+            return m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                               self.copter.heartbeat_base_mode(), self.mode,
+                                               self.copter.system_status(now), 3)
         base = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (m.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
         status = (m.MAV_STATE_BOOT if self.booting(now) else
                   m.MAV_STATE_ACTIVE if self.armed else m.MAV_STATE_STANDBY)
-        ap = m.MAV_AUTOPILOT_PX4 if self.autopilot == "px4" else m.MAV_AUTOPILOT_ARDUPILOTMEGA
-        return m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, ap, base, self.mode, status, 3)
+        return m.MAVLink_heartbeat_message(m.MAV_TYPE_QUADROTOR, m.MAV_AUTOPILOT_PX4, base, self.mode, status, 3)
 
     def _mission_current(self):
         n = len(self.items[MISSION])
@@ -256,14 +335,6 @@ class Vehicle:
                  m.MISSION_STATE_ACTIVE if self.flight is not None else m.MISSION_STATE_NOT_STARTED)
         total = n if self.autopilot == "px4" else max(n - 1, 0)
         return m.MAVLink_mission_current_message(self.current_seq, total, state, 1 if self._auto() else 0)
-
-    def _position(self, now: float):
-        p, home_alt = self.pose, self.cfg.home[2]
-        hdg = int(math.degrees(math.atan2(p.ve, p.vn)) % 360 * 100) if (p.vn or p.ve) else 65535
-        return m.MAVLink_global_position_int_message(
-            int((now - self.t0) * 1000) & 0xFFFFFFFF, round(p.lat * 1e7), round(p.lon * 1e7),
-            round((p.alt_m + home_alt) * 1000), round(p.alt_m * 1000),
-            round(p.vn * 100), round(p.ve * 100), round(p.vd * 100), hdg)
 
     def _home_position(self):
         lat, lon, alt = self._home_e7()
@@ -275,32 +346,64 @@ class Vehicle:
             | m.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | m.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
             0x040500FF, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid, [0] * 18)
 
+    # ------------------------------------------------------------------ periodic
+    def _fly(self, dt: float) -> None:
+        """Advance the mission (AUTO) or the mode's own flight (LAND, RTL); hold otherwise."""
+        flying = self.override if self.override is not None else (self.flight if self._auto() else None)
+        if flying is None or flying.done:
+            self.pose.vn = self.pose.ve = self.pose.vd = 0.0
+            return
+        before = flying.seq
+        flying.step(dt)
+        if flying is self.flight:
+            for seq in flying.reached:
+                self.reached_log.append(seq)
+                self.broadcast(m.MAVLink_mission_item_reached_message(seq))
+            self.current_seq = min(flying.seq, max(len(self.items[MISSION]) - 1, 0))
+            if flying.seq != before and self.cfg.permissive:
+                self.broadcast(self._mission_current())
+        flying.reached.clear()
+        if flying.done and flying.landed:
+            self.set_armed(False, "Disarming motors")
+
+    def _ground_checks(self) -> None:
+        """ArduCopter's auto-disarm (DISARM_DELAY s armed on the ground) and the warm-up's messages."""
+        if self.autopilot == "px4" or self.cfg.permissive:
+            return
+        running = self._auto() and self.flight is not None and not self.flight.done
+        if not self.armed or self.airborne or running:
+            self._ground_since = None
+        elif self._ground_since is None:
+            self._ground_since = self.sim_t
+        elif 0 < self.params["DISARM_DELAY"] <= self.sim_t - self._ground_since:
+            self.set_armed(False, "Disarming motors")
+        w = self.warmup()
+        if not w.done and not self.armed and self.sim_t >= self._prearm_t:
+            self._prearm_t += PREARM_PERIOD_S
+            self.statustext(None, m.MAV_SEVERITY_CRITICAL, f"PreArm: {w.prearm_failure()}")
+        if w.done and not self._warm_announced:
+            self._warm_announced = True
+            self.statustext(None, m.MAV_SEVERITY_INFO, "EKF3 IMU0 is using GPS")
+
     def tick(self, now: float) -> None:
-        """Timers: mission protocol, heartbeat (1 Hz), flight, telemetry, state file."""
+        """Timers: mission protocol, heartbeat (1 Hz), flight, requested telemetry, state file."""
+        dt = max(0.0, now - self._t_last) * self.cfg.speedup
+        self._t_last = now
+        if not self.booting(now):
+            self.sim_t += dt
         for srv in self.servers.values():
             srv.tick(now)
         if now - self._t_hb >= self.timing.heartbeat_s:
             self._t_hb = now
             self.broadcast(self._heartbeat(now))
-            self.broadcast(self._mission_current())
-        if self.flight is not None and not self.flight.done and self.armed:
-            dt = (now - self._t_sim) * self.cfg.speedup
-            self._t_sim = now
-            before = self.flight.seq
-            self.flight.step(dt)
-            for seq in self.flight.reached:
-                self.reached_log.append(seq)
-                self.broadcast(m.MAVLink_mission_item_reached_message(seq))
-            self.flight.reached.clear()
-            self.current_seq = min(self.flight.seq, max(len(self.items[MISSION]) - 1, 0))
-            if self.flight.seq != before:
-                self.broadcast(self._mission_current())
-            if self.flight.done and self.flight.landed:
-                self.armed = False
-                self.broadcast(self._mission_current())
-        if now - self._t_pos >= self.timing.position_s:
-            self._t_pos = now
-            self.broadcast(self._position(now))
+        if self.armed:
+            self._fly(dt)
+        self._ground_checks()
+        for chan in list(self.channels):
+            for name in chan.streams.take_due(now):
+                msg = telemetry(self, name, now)
+                if msg is not None:
+                    chan.send(msg)
         if now - self._t_flush >= 0.5:
             self._t_flush = now
             self.flush()

@@ -274,8 +274,9 @@ def test_faults_drop_duplicate_and_delay_packets(fleet):
 
 
 def test_flight_takes_off_flies_loiters_and_lands_reporting_each_item_reached(fleet):
-    f = fleet(speedup=40.0)
+    f = fleet(speedup=40.0, warmup_s=0.0)
     g = RawGcs(f.ports[0])
+    g.send(m.MAVLink_request_data_stream_message(1, 1, m.MAV_DATA_STREAM_ALL, 10, 1))
     lat0, lon0 = -353632610, 1491652300
     items = [item_msg(0, x=0, y=0, z=0),
              item_msg(1, m.MAV_CMD_NAV_TAKEOFF, x=lat0 - 1, y=lon0, z=20.0),
@@ -283,9 +284,10 @@ def test_flight_takes_off_flies_loiters_and_lands_reporting_each_item_reached(fl
              item_msg(3, m.MAV_CMD_NAV_LOITER_TIME, p=(5, 0, 0, 0), x=lat0 + 5000 - 3, y=lon0 + 5000, z=30.0),
              item_msg(4, m.MAV_CMD_NAV_LAND, x=lat0 - 4, y=lon0, z=0.0)]
     assert upload_raw(g, items)[0].type == m.MAV_MISSION_ACCEPTED
-    g.send(m.MAVLink_command_long_message(1, 1, m.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
-    assert g.recv({"COMMAND_ACK"}).result == m.MAV_RESULT_ACCEPTED
-    g.send(m.MAVLink_command_long_message(1, 1, m.MAV_CMD_MISSION_START, 0, 0, 0, 0, 0, 0, 0, 0))
+    for cmd, p1, p2 in [(m.MAV_CMD_DO_SET_MODE, 1, m.COPTER_MODE_GUIDED), (m.MAV_CMD_COMPONENT_ARM_DISARM, 1, 0),
+                        (m.MAV_CMD_DO_SET_MODE, 1, m.COPTER_MODE_AUTO), (m.MAV_CMD_MISSION_START, 0, 0)]:
+        g.send(m.MAVLink_command_long_message(1, 1, cmd, 0, p1, p2, 0, 0, 0, 0, 0))
+        assert g.recv({"COMMAND_ACK"}, where=lambda a, c=cmd: a.command == c).result == m.MAV_RESULT_ACCEPTED
     reached, top = [], 0.0
     end = time.monotonic() + 15
     while len(reached) < 4 and time.monotonic() < end:

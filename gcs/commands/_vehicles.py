@@ -138,3 +138,32 @@ class ProgressBars:
         with self.lock:
             if self.on:
                 self._draw()
+
+
+_AUTOPILOT_NAMES = {"ardupilot": "ArduPilot", "px4": "PX4", "generic": "a generic autopilot"}
+
+
+def check_autopilots(autopilot: str, uavs: list[PlannedUav], by_sysid: dict[int, Link]) -> None:
+    """Refuse (LinkError) any vehicle whose HEARTBEAT names another autopilot than the plan's ``--autopilot``.
+
+    The layouts differ (ArduPilot's item 0 is home, PX4 has none): a PX4-layout mission "verifies" on
+    an ArduPilot vehicle after the vehicle took its take-off for its home item.
+    """
+    wrong = []
+    for u in uavs:
+        have = by_sysid[u.sysid].vehicles[u.sysid].autopilot_name
+        if have != autopilot:
+            wrong.append(f"sysid {u.sysid}: the vehicle's HEARTBEAT says {_AUTOPILOT_NAMES.get(have, have)} but the "
+                         f"plan is for {_AUTOPILOT_NAMES.get(autopilot, autopilot)} (--autopilot {autopilot})")
+    if wrong:
+        raise LinkError("; ".join(wrong) + f" — re-plan with --autopilot {'px4' if autopilot != 'px4' else 'ardupilot'}"
+                        " or connect the right vehicles; nothing was sent")
+
+
+def link_args(args) -> list[str]:
+    """The --connect / --map flags of ``args``, as a command line to repeat them (e.g. for `gcs abort`)."""
+    out = [f"--connect {u}" for u in getattr(args, "connect", [])]
+    out += [f"--map {t}" for t in getattr(args, "map", [])]
+    if getattr(args, "signing_key", None):
+        out.append(f"--signing-key {args.signing_key}")
+    return out

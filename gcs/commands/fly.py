@@ -1,45 +1,45 @@
-"""``gcs fly DIR --connect URL …``: check each vehicle holds its mission, start them all, follow to landing."""
+"""``gcs fly DIR --connect URL …``: check the vehicles, wait until they are ready, start each, follow to landing.
+
+Before anything flies: every vehicle's autopilot matches the plan's, holds exactly its mission, has the
+parameters the plan depends on, and (once its position is known) stands on its launch spot.  Then
+each vehicle is started in launch order and followed to landing, watching C3 (head–tail within r_ij);
+a summary table ends it.  Ctrl-C stops following and changes nothing in the air.
+"""
 
 from __future__ import annotations
 
+import json
 import sys
 import threading
+import time
+from pathlib import Path
 
-from ..errors import GcsError, SafetyError, VerifyError
-from ..link import download_mission, fly_swarm, verify_mission
-from ..link.flight import position
+from ..errors import GcsError, LinkError, SafetyError, VerifyError
+from ..link import SwarmFlight, download_mission, verify_mission
 from ..link.connection import m
-from ._vehicles import add_link_flags, link_config, open_links, read_plan_uavs
+from ._c3 import C3Watch
+from ._vehicles import (ProgressBars, add_link_flags, check_autopilots, link_args, link_config, open_links,
+                        read_plan_uavs)
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("fly", help="fly an uploaded plan: verify, arm, start, follow until landed",
-                       description="Read back and verify every vehicle's mission, then switch each to AUTO, arm it, "
-                                   "start its mission and follow the swarm until every vehicle has landed, "
-                                   "reporting each hovering point (HP) reached.")
+    p = sub.add_parser("fly", help="fly an uploaded plan: check, wait until ready, arm, start, follow until landed",
+                       description="Check every vehicle (autopilot, mission on board, parameters, launch spot), "
+                                   "wait until each is ready (GPS fix, EKF, pre-arm), arm and start each in "
+                                   "launch order, and follow the swarm until every vehicle has landed, reporting "
+                                   "each hovering point (HP) reached and any breach of C3. Exit 1 if any vehicle "
+                                   "did not complete its mission. Ctrl-C stops following and changes nothing "
+                                   "in the air (use `gcs abort`).")
     p.add_argument("dir", metavar="DIR", help="the plan directory that was uploaded")
     add_link_flags(p)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="give up following after this (default 3600)")
+    p.add_argument("--ready-timeout-s", type=float, default=120.0,
+                   help="wait this long for every vehicle to be ready to arm (default 120)")
     p.add_argument("--spot-tolerance-m", type=float, default=5.0,
                    help="each vehicle must stand this close to its planned launch spot (default 5 m)")
+    p.add_argument("--set-params", action="store_true",
+                   help="set the vehicle parameters the plan needs (then read them back) instead of refusing")
     p.set_defaults(func=run)
-
-
-def check_on_spot(link, uav, tolerance_m: float) -> None:
-    """Refuse to fly a vehicle that does not stand at its launch spot (its mission's home item).
-
-    The missions climb vertically from their own spots, which keep the swarm's climb columns apart;
-    a vehicle armed elsewhere would fly its first leg from the wrong place.
-    """
-    home = uav.mission.home
-    if home is None:
-        return
-    lat, lon, alt = position(link, uav.sysid)
-    d = geodesic_m(lat, lon, home.lat_deg, home.lon_deg)
-    if d > tolerance_m or alt > 2.0:
-        raise SafetyError(f"sysid {uav.sysid}: stands {d:.1f} m from its launch spot ({home.lat_deg:.7f}, "
-                          f"{home.lon_deg:.7f}) at {alt:.1f} m: place it there on the ground before flying "
-                          "(manifest.json uavs[].launch), or raise --spot-tolerance-m")
 
 
 def geodesic_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
@@ -48,39 +48,159 @@ def geodesic_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     return float(Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)[2])
 
 
+def check_on_spot(uav, pos, tolerance_m: float) -> None:
+    """Refuse to fly a vehicle that does not stand at its launch spot (its mission's home item).
+
+    The missions climb vertically from their own spots, which keep the swarm's climb columns apart;
+    a vehicle armed elsewhere would fly its first leg from the wrong place.
+    """
+    home = uav.mission.home
+    if home is None or pos is None:
+        return
+    lat, lon, alt = pos[:3]
+    d = geodesic_m(lat, lon, home.lat_deg, home.lon_deg)
+    if d > tolerance_m or alt > 2.0:
+        raise SafetyError(f"sysid {uav.sysid}: stands {d:.1f} m from its launch spot ({home.lat_deg:.7f}, "
+                          f"{home.lon_deg:.7f}) at {alt:.1f} m: place it there on the ground before flying "
+                          "(manifest.json uavs[].launch), or raise --spot-tolerance-m")
+
+
+def _hp_seqs(uav) -> list[int]:
+    return [it.seq for it in uav.mission.items if it.command == m.MAV_CMD_NAV_LOITER_TIME]
+
+
+def _summary(uavs, logs) -> list[str]:
+    rows = [f"{'sysid':>5}  {'role':<4}  {'HPs':>5}  {'flight':>8}  {'max alt':>8}  result"]
+    for u in uavs:
+        log = logs[u.sysid]
+        hps = _hp_seqs(u)
+        got = sum(1 for s in hps if s in log.reached)
+        ft = f"{log.flight_time_s:.1f} s" if log.flight_time_s is not None else "-"
+        result = "landed" if log.landed and got == len(hps) else (log.error or "landed").removeprefix(
+            f"sysid {u.sysid}: ")
+        if log.landed and got < len(hps):
+            result = f"landed, {len(hps) - got} HP(s) not reached"
+        rows.append(f"{u.sysid:>5}  {u.role:<4}  {got:>2}/{len(hps):<2}  {ft:>8}  {log.max_alt_m:>6.1f} m  {result}")
+    return rows
+
+
+def _complete(u, log) -> bool:
+    return log.landed and all(s in log.reached for s in _hp_seqs(u))
+
+
+def _manifest(directory) -> dict:
+    try:
+        return json.loads((Path(directory) / "manifest.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+def preflight(args, autopilot: str, uavs, by_sysid, cfg) -> None:
+    """Autopilot, mission on board, parameters: refuse (GcsError) before anything is armed."""
+    from ._params import check_params
+    check_autopilots(autopilot, uavs, by_sysid)
+    for u in uavs:
+        back = download_mission(by_sysid[u.sysid], u.sysid)
+        report = verify_mission(u.mission.items, back, by_sysid[u.sysid].vehicles[u.sysid].autopilot_name,
+                                alt_tolerance_m=cfg.alt_tolerance_m)
+        if not report.ok:
+            raise VerifyError(f"sysid {u.sysid}: {report.summary()} — not flying; run `gcs upload` first")
+    check_params(args.dir, uavs, by_sysid, set_them=args.set_params, say=None if args.quiet else print)
+
+
 def run(args) -> int:
-    _autopilot, uavs = read_plan_uavs(args.dir)
+    autopilot, uavs = read_plan_uavs(args.dir)
+    manifest = _manifest(args.dir)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
-    hp_of: dict[int, dict[int, int]] = {}      # sysid -> seq of a NAV_LOITER_TIME -> HP number (1-based)
-    for u in uavs:
-        loiters = [it.seq for it in u.mission.items if it.command == m.MAV_CMD_NAV_LOITER_TIME]
-        hp_of[u.sysid] = {seq: k + 1 for k, seq in enumerate(loiters)}
+    hp_of = {u.sysid: {seq: k + 1 for k, seq in enumerate(_hp_seqs(u))} for u in uavs}
     lock = threading.Lock()
 
-    def on_event(sysid: int, kind: str, value: int) -> None:
+    def say(text: str) -> None:
         with lock:
-            if kind == "reached" and value in hp_of[sysid]:
-                print(f"sysid {sysid}: HP {hp_of[sysid][value]} reached (item {value})", flush=True)
-            elif kind == "reached" and not args.quiet:
-                print(f"sysid {sysid}: item {value} reached", flush=True)
-            elif kind == "landed":
-                print(f"sysid {sysid}: landed", flush=True)
+            print(text, flush=True)
+
+    def on_event(sysid: int, kind: str, value: int) -> None:
+        if kind == "reached" and value in hp_of[sysid]:
+            say(f"sysid {sysid}: HP {hp_of[sysid][value]} reached (item {value})")
+        elif kind == "reached" and not args.quiet:
+            say(f"sysid {sysid}: item {value} reached")
+        elif kind == "landed":
+            say(f"sysid {sysid}: landed")
+        elif kind == "disarmed":
+            say(f"sysid {sysid}: DISARMED before completing its mission (last item reached: {value})")
+    flight = started = None
     try:
+        preflight(args, autopilot, uavs, by_sysid, cfg)
+        flight = SwarmFlight(by_sysid, on_event)
+        wait_ready(flight, uavs, args)
+        tel = flight.telemetry()
         for u in uavs:
-            back = download_mission(by_sysid[u.sysid], u.sysid)
-            report = verify_mission(u.mission.items, back, by_sysid[u.sysid].vehicles[u.sysid].autopilot_name,
-                                    alt_tolerance_m=cfg.alt_tolerance_m)
-            if not report.ok:
-                raise VerifyError(f"sysid {u.sysid}: {report.summary()} — not flying; run `gcs upload` first")
-            check_on_spot(by_sysid[u.sysid], u, args.spot_tolerance_m)
-        logs = fly_swarm(by_sysid, args.timeout_s, on_event)
+            check_on_spot(u, tel[u.sysid].position, args.spot_tolerance_m)
+        started = []
+        flight_started = flight.start([u.sysid for u in uavs], on_started=lambda s, dt: (
+            started.append(s), say(f"sysid {s}: armed and started ({dt:.1f} s)")))
+        watch = _c3_watch(uavs, manifest, say)
+        flight.follow(flight_started, args.timeout_s, watch=watch.update if watch else None)
+        logs = flight.logs(args.timeout_s)
+    except KeyboardInterrupt:
+        _interrupted(args, started or [], [u.sysid for u in uavs])
+        return 130
     except GcsError:
         raise
     finally:
+        if flight is not None:
+            flight.close()
         for lk in links:
             lk.close()
-    failed = [log.error for log in logs.values() if not log.landed]
-    for text in failed:
+    for line in _summary(uavs, logs) + (watch.summary() if watch else []):
+        say(line)
+    failed = [logs[u.sysid].error or f"sysid {u.sysid}: HPs not all reached" for u in uavs
+              if not _complete(u, logs[u.sysid])]
+    if flight.errors and len(flight_started) < len(uavs):
+        left = [u.sysid for u in uavs if u.sysid not in flight_started]
+        failed.append(f"sysid {', '.join(map(str, left))} not started")
+    for text in dict.fromkeys(failed):
         print(f"gcs: error: {text}", file=sys.stderr)
     return 1 if failed else 0
+
+
+def _c3_watch(uavs, manifest, say) -> C3Watch | None:
+    heads = [u.sysid for u in uavs if u.role == "head"]
+    r = manifest.get("limits", {}).get("a2a_range_m")
+    if len(heads) != 1 or not r:
+        return None
+    return C3Watch(heads[0], [u.sysid for u in uavs if u.role != "head"], float(r), say)
+
+
+def wait_ready(flight: SwarmFlight, uavs, args) -> None:
+    """Wait for every vehicle, one progress line each (redrawn on a terminal, printed on change otherwise)."""
+    bars = ProgressBars([u.sysid for u in uavs], args.quiet)
+    shown: dict[int, str] = {}
+    t0 = time.monotonic()
+
+    def progress(state) -> None:
+        for s, r in state.items():
+            note = ("ready: " if r.ready else "waiting: ") + r.note
+            bars.update(s, int(r.ready), 1, note)
+            if not bars.on and not args.quiet and shown.get(s) != note:
+                shown[s] = note
+                print(f"sysid {s}: {note} ({time.monotonic() - t0:.1f} s)", flush=True)
+    try:
+        flight.wait_ready(args.ready_timeout_s, progress)
+    finally:
+        bars.close()
+
+
+def _interrupted(args, started: list[int], sysids: list[int]) -> None:
+    connect = " ".join(link_args(args))
+    if started:
+        flying = ", ".join(map(str, started))
+        print(f"gcs fly: interrupted — stopped following. Nothing was sent to the vehicles: sysid {flying} fly on "
+              f"with their missions.", file=sys.stderr)
+        print(f"To stop them: gcs abort {args.dir} {connect} [--action hold|land|rtl] (hold by default)",
+              file=sys.stderr, flush=True)
+    else:
+        print("gcs fly: interrupted before any vehicle was started; nothing was armed by this run "
+              f"(a vehicle being armed when interrupted disarms itself on the ground: check sysid "
+              f"{', '.join(map(str, sysids))})", file=sys.stderr, flush=True)

@@ -8,7 +8,7 @@ import time
 
 from ..errors import GcsError, UploadError
 from ..link import download_mission, upload_mission, verify_mission
-from ._vehicles import ProgressBars, add_link_flags, link_config, open_links, read_plan_uavs
+from ._vehicles import ProgressBars, add_link_flags, check_autopilots, link_config, open_links, read_plan_uavs
 
 
 def add_parser(sub) -> None:
@@ -85,6 +85,12 @@ def run(args) -> int:
     autopilot, uavs = read_plan_uavs(args.dir)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
+    try:
+        check_autopilots(autopilot, uavs, by_sysid)
+    except GcsError:
+        for lk in links:
+            lk.close()
+        raise
     bars = ProgressBars([u.sysid for u in uavs], args.quiet)
     rows: dict[int, dict] = {}
     try:

@@ -217,6 +217,7 @@ class Link:
                 self.bad_signatures[sysid] += 1
                 return
         self.packets_in += 1
+        msg._t_rx = time.monotonic()          # when it arrived (subscribers may read their queues later)
         if kind == "HEARTBEAT":
             if msg.type != m.MAV_TYPE_GCS and msg.autopilot != m.MAV_AUTOPILOT_INVALID:
                 self._vehicles[sysid] = VehicleInfo(sysid, compid, msg.autopilot, msg.type, msg.system_status,

@@ -1,0 +1,97 @@
+"""ArduCopter parameters and the MAVLink parameter protocol, as ArduPilot's GCS_Param serves them.
+
+PARAM_REQUEST_READ (by name, or by index when ``param_index`` >= 0) answers one PARAM_VALUE;
+PARAM_REQUEST_LIST streams them all; PARAM_SET stores the value (rounded to the parameter's type,
+as AP_Param does) and answers PARAM_VALUE with what is now held.  An unknown name gets no answer,
+as on ArduPilot.  Values travel as floats (ArduPilot sets MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT).
+
+Defaults are ArduCopter 4.x's; the mock's flight reads WPNAV_SPEED_UP / _DN, RTL_ALT and DISARM_DELAY.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .dialect import mavlink2 as m
+
+I8, I16, I32, F = m.MAV_PARAM_TYPE_INT8, m.MAV_PARAM_TYPE_INT16, m.MAV_PARAM_TYPE_INT32, m.MAV_PARAM_TYPE_REAL32
+
+#: name -> (type, ArduCopter default)
+ARDUCOPTER_PARAMS: dict[str, tuple[int, float]] = {
+    "DISARM_DELAY": (I8, 10),          # s on the ground armed before auto-disarm (0: never)
+    "FENCE_ENABLE": (I8, 0),
+    "FENCE_TYPE": (I8, 7),             # bit 0 max altitude, bit 1 circle, bit 2 polygon, bit 3 min altitude
+    "FENCE_ACTION": (I8, 1),           # 0 report, 1 RTL or land, 2 land, 3 SmartRTL or RTL or land, 4 brake or land
+    "FENCE_ALT_MAX": (F, 100.0),       # m
+    "FENCE_RADIUS": (F, 300.0),        # m
+    "FENCE_MARGIN": (F, 2.0),          # m
+    "RTL_ALT": (I16, 1500),            # cm (0: return at the current altitude)
+    "RTL_ALT_FINAL": (I16, 0),         # cm
+    "RTL_SPEED": (F, 0.0),             # cm/s (0: WPNAV_SPEED)
+    "LAND_SPEED": (I16, 50),           # cm/s below LAND_ALT_LOW
+    "WPNAV_SPEED": (F, 1000.0),        # cm/s
+    "WPNAV_SPEED_UP": (F, 250.0),      # cm/s
+    "WPNAV_SPEED_DN": (F, 150.0),      # cm/s
+    "WPNAV_RADIUS": (F, 200.0),        # cm
+    "ARMING_CHECK": (I32, 1),
+}
+
+
+def _typed(kind: int, value: float) -> float:
+    """What AP_Param keeps of ``value`` for a parameter of ``kind`` (integers are truncated and clamped)."""
+    if kind == F:
+        return float(value)
+    lo, hi = {I8: (-128, 127), I16: (-32768, 32767), I32: (-2**31, 2**31 - 1)}[kind]
+    return float(max(lo, min(hi, int(value))))
+
+
+@dataclass
+class ParamTable:
+    """One vehicle's parameters (name -> value) in their ArduPilot order."""
+
+    values: dict[str, float]
+    kinds: dict[str, int]
+
+    @classmethod
+    def ardupilot(cls, overrides: dict[str, float] | None = None) -> "ParamTable":
+        kinds = {k: t for k, (t, _) in ARDUCOPTER_PARAMS.items()}
+        values = {k: _typed(t, v) for k, (t, v) in ARDUCOPTER_PARAMS.items()}
+        for k, v in (overrides or {}).items():
+            if k not in kinds:
+                raise ValueError(f"unknown parameter {k!r}; known: {', '.join(kinds)}")
+            values[k] = _typed(kinds[k], v)
+        return cls(values, kinds)
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def message(self, name: str):
+        names = list(self.values)
+        return m.MAVLink_param_value_message(name.encode(), self.values[name], self.kinds[name], len(names),
+                                             names.index(name))
+
+    @staticmethod
+    def _name(raw) -> str:
+        text = raw.decode(errors="replace") if isinstance(raw, bytes) else str(raw)
+        return text.split("\x00", 1)[0]
+
+    def handle(self, msg, send, broadcast) -> bool:
+        """Serve PARAM_REQUEST_READ / _LIST / PARAM_SET; True if ``msg`` was one of them."""
+        kind = msg.get_type()
+        if kind == "PARAM_REQUEST_READ":
+            names = list(self.values)
+            name = names[msg.param_index] if 0 <= msg.param_index < len(names) else self._name(msg.param_id)
+            if name in self.values:
+                send(self.message(name))
+            return True
+        if kind == "PARAM_REQUEST_LIST":
+            for name in self.values:
+                send(self.message(name))
+            return True
+        if kind == "PARAM_SET":
+            name = self._name(msg.param_id)
+            if name in self.values:
+                self.values[name] = _typed(self.kinds[name], msg.param_value)
+                broadcast(self.message(name))       # ArduPilot tells every link of the change
+            return True
+        return False
