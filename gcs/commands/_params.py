@@ -102,10 +102,8 @@ def read_values(link, sysid: int, rtl: bool) -> dict[str, float]:
     return values
 
 
-def check_params(directory, uavs, by_sysid, *, set_them: bool, say=None) -> None:
+def check_params(manifest: dict, uavs, by_sysid, *, set_them: bool, say=None) -> None:
     """Read each ArduPilot vehicle's parameters; refuse (SafetyError) on a mismatch unless ``set_them``."""
-    from .fly import _manifest
-    manifest = _manifest(directory)
     rtl = manifest.get("mission", {}).get("return") == "rtl"
     found: list[Mismatch] = []
     for u in uavs:

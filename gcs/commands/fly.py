@@ -18,8 +18,8 @@ from ..errors import GcsError, LinkError, SafetyError, VerifyError
 from ..link import SwarmFlight, download_mission, verify_mission
 from ..link.connection import m
 from ._c3 import C3Watch
-from ._vehicles import (ProgressBars, add_link_flags, check_autopilots, link_args, link_config, open_links,
-                        read_plan_uavs)
+from ._vehicles import (ProgressBars, add_link_flags, add_sortie_flag, check_autopilots, link_args, link_config,
+                        open_links, read_plan_uavs)
 
 
 def add_parser(sub) -> None:
@@ -32,6 +32,7 @@ def add_parser(sub) -> None:
                                    "in the air (use `gcs abort`).")
     p.add_argument("dir", metavar="DIR", help="the plan directory that was uploaded")
     add_link_flags(p)
+    add_sortie_flag(p, "fly")
     p.add_argument("--timeout-s", type=float, default=3600.0, help="give up following after this (default 3600)")
     p.add_argument("--ready-timeout-s", type=float, default=120.0,
                    help="wait this long for every vehicle to be ready to arm (default 120)")
@@ -88,10 +89,12 @@ def _complete(u, log) -> bool:
     return log.landed and all(s in log.reached for s in _hp_seqs(u))
 
 
-def _manifest(directory) -> dict:
+def _manifest(directory, sortie: int | None = None) -> dict:
+    """The (sortie's) manifest; {} if unreadable (read_plan_uavs has already said why)."""
+    from ..sortie_files import sortie_manifest
     try:
-        return json.loads((Path(directory) / "manifest.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        return sortie_manifest(json.loads((Path(directory) / "manifest.json").read_text(encoding="utf-8")), sortie)
+    except (OSError, ValueError, GcsError):
         return {}
 
 
@@ -105,12 +108,13 @@ def preflight(args, autopilot: str, uavs, by_sysid, cfg) -> None:
                                 alt_tolerance_m=cfg.alt_tolerance_m)
         if not report.ok:
             raise VerifyError(f"sysid {u.sysid}: {report.summary()} — not flying; run `gcs upload` first")
-    check_params(args.dir, uavs, by_sysid, set_them=args.set_params, say=None if args.quiet else print)
+    check_params(_manifest(args.dir, args.sortie), uavs, by_sysid, set_them=args.set_params,
+                 say=None if args.quiet else print)
 
 
 def run(args) -> int:
-    autopilot, uavs = read_plan_uavs(args.dir)
-    manifest = _manifest(args.dir)
+    autopilot, uavs = read_plan_uavs(args.dir, args.sortie)
+    manifest = _manifest(args.dir, args.sortie)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
     hp_of = {u.sysid: {seq: k + 1 for k, seq in enumerate(_hp_seqs(u))} for u in uavs}
@@ -193,7 +197,7 @@ def wait_ready(flight: SwarmFlight, uavs, args) -> None:
 
 
 def _interrupted(args, started: list[int], sysids: list[int]) -> None:
-    connect = " ".join(link_args(args))
+    connect = " ".join(link_args(args) + ([f"--sortie {args.sortie}"] if args.sortie else []))
     if started:
         flying = ", ".join(map(str, started))
         print(f"gcs fly: interrupted — stopped following. Nothing was sent to the vehicles: sysid {flying} fly on "
