@@ -8,7 +8,8 @@ import time
 
 from ..errors import GcsError, UploadError
 from ..link import download_mission, upload_mission, verify_mission
-from ._vehicles import (ProgressBars, add_link_flags, add_sortie_flag, fold_notes, link_config, links_given, open_links,
+from ._vehicles import (ProgressBars, add_link_flags, add_sortie_flag, check_autopilots, fold_notes, link_config,
+                        links_given, open_links,
                         read_plan_uavs)
 
 
@@ -88,6 +89,12 @@ def run(args) -> int:
     autopilot, uavs = read_plan_uavs(args.dir, args.sortie)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
+    try:
+        check_autopilots(autopilot, uavs, by_sysid)
+    except GcsError:
+        for lk in links:
+            lk.close()
+        raise
     bars = ProgressBars([u.sysid for u in uavs], args.quiet)
     rows: dict[int, dict] = {}
     try:
