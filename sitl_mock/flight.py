@@ -1,9 +1,8 @@
 """Kinematic flight of a mission: takeoff, straight legs at the mission speed, loiter time, land.
 
-Speeds are the autopilot's defaults (:class:`Rates`): ArduCopter WPNAV_SPEED 10 m/s,
-WPNAV_SPEED_UP 2.5 m/s, WPNAV_SPEED_DN 1.5 m/s, LAND_SPEED 0.5 m/s below 10 m; PX4 MPC_XY_CRUISE
-5 m/s, MPC_Z_V_AUTO_UP 3 m/s, MPC_Z_V_AUTO_DN 1.5 m/s, MPC_LAND_SPEED 0.7 m/s; a DO_CHANGE_SPEED
-sets the horizontal speed; a waypoint counts as reached within 2 m (WPNAV_RADIUS / NAV_ACC_RAD).  Positions are propagated on a local
+Speeds are the vehicle's parameters (ArduCopter's defaults: WPNAV_SPEED 10 m/s, WPNAV_SPEED_UP 2.5 m/s,
+WPNAV_SPEED_DN 1.5 m/s, LAND_SPEED 0.5 m/s below 10 m) unless a DO_CHANGE_SPEED sets the horizontal speed;
+a waypoint counts as reached within WPNAV_RADIUS (2 m).  Positions are propagated on a local
 flat-earth tangent (good to centimetres over a few kilometres), in simulated seconds
 (wall-clock × speedup).
 """
@@ -26,21 +25,6 @@ _NAV = (m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_SPLINE_WAYPOINT, m.MAV_CMD_NAV_LOI
         m.MAV_CMD_NAV_DELAY)
 
 
-@dataclass(frozen=True)
-class Rates:
-    """Default speeds of one autopilot (m/s) and its waypoint radius (m)."""
-
-    speed_m_s: float
-    up_m_s: float
-    down_m_s: float
-    land_m_s: float
-    radius_m: float = RADIUS_M
-
-
-ARDUCOPTER = Rates(SPEED_M_S, UP_M_S, DOWN_M_S, LAND_M_S)
-PX4 = Rates(5.0, 3.0, 1.5, 0.7)
-
-
 @dataclass
 class Pose:
     """Position (degrees, metres above home) and velocity (m/s, NED) of the vehicle."""
@@ -57,13 +41,14 @@ class MissionFlight:
     """Flies ``items`` (seq 0 = home) from ``start_seq``; call :meth:`step` with simulated seconds."""
 
     def __init__(self, items: list[Item], home: tuple[float, float, float], pose: Pose, start_seq: int = 1,
-                 px4: bool = False) -> None:
+                 px4: bool = False, *, speed_m_s: float = SPEED_M_S, up_m_s: float = UP_M_S,
+                 down_m_s: float = DOWN_M_S, land_m_s: float = LAND_M_S, rtl_alt_m: float = RTL_ALT_M) -> None:
         self.items = items
         self.home = home
         self.pose = pose
         self.seq = max(start_seq, 0 if px4 else 1)
-        self.rates = PX4 if px4 else ARDUCOPTER
-        self.speed_m_s = self.rates.speed_m_s
+        self.speed_m_s = speed_m_s
+        self.up_m_s, self.down_m_s, self.land_m_s, self.rtl_alt_m = up_m_s, down_m_s, land_m_s, rtl_alt_m
         self.hold_left_s: float | None = None
         self.reached: list[int] = []     # MISSION_ITEM_REACHED to report
         self.landed = False
@@ -101,7 +86,7 @@ class MissionFlight:
         if it.command in (m.MAV_CMD_NAV_LAND, m.MAV_CMD_NAV_VTOL_LAND):
             alt = self.pose.alt_m
         if it.command == m.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            lat, lon, alt = self.home[0], self.home[1], max(self.pose.alt_m, RTL_ALT_M)
+            lat, lon, alt = self.home[0], self.home[1], max(self.pose.alt_m, self.rtl_alt_m)
         if it.command in (m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_VTOL_TAKEOFF):
             lat, lon = self.pose.lat, self.pose.lon
         if it.command == m.MAV_CMD_NAV_DELAY:           # hold where the vehicle is
@@ -116,14 +101,14 @@ class MissionFlight:
         du = alt - p.alt_m
         dist = math.hypot(dn, de)
         step_h = min(dist, self.speed_m_s * dt)
-        step_v = max(-self.rates.down_m_s * dt, min(self.rates.up_m_s * dt, du))
+        step_v = max(-self.down_m_s * dt, min(self.up_m_s * dt, du))
         if dist > 1e-9:
             p.lat += dn * step_h / dist / k
             p.lon += de * step_h / dist / (k * math.cos(math.radians(p.lat)))
         p.alt_m += step_v
         p.vn, p.ve = (dn / dist * step_h / dt, de / dist * step_h / dt) if dist > 1e-9 and dt > 0 else (0.0, 0.0)
         p.vd = -step_v / dt if dt > 0 else 0.0
-        return dist - step_h <= self.rates.radius_m and abs(du - step_v) <= 0.5
+        return dist - step_h <= RADIUS_M and abs(du - step_v) <= 0.5
 
     def _hold_s(self, it: Item) -> float:
         if it.command in (m.MAV_CMD_NAV_LOITER_TIME, m.MAV_CMD_NAV_DELAY):
@@ -174,11 +159,11 @@ class MissionFlight:
         lat, lon, alt = self._target(it)
         p = self.pose
         k = math.pi / 180.0 * EARTH_R_M
-        far = math.hypot((lat - p.lat) * k, (lon - p.lon) * k * math.cos(math.radians(p.lat))) > self.rates.radius_m
+        far = math.hypot((lat - p.lat) * k, (lon - p.lon) * k * math.cos(math.radians(p.lat))) > RADIUS_M
         if far:
             self._move_to(lat, lon, alt, h)
             return False
-        rate = self.rates.land_m_s if p.alt_m <= 10.0 else self.rates.down_m_s
+        rate = self.land_m_s if p.alt_m <= 10.0 else self.down_m_s
         step = min(p.alt_m, rate * h)
         p.alt_m -= step
         p.vn = p.ve = 0.0

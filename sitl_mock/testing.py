@@ -60,6 +60,7 @@ def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 72
     lat, lon in degrees and altitude above home in metres); a landed vehicle stays where it landed.
     """
     import numpy as np
+    from . import px4 as px4m
     from .flight import MissionFlight, Pose
     from .storage import Item, store_item
 
@@ -75,7 +76,9 @@ def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 72
             stored.append(kept)
         home = (mission.home.lat_deg, mission.home.lon_deg, 0.0)
         px4 = autopilot == "px4"
-        flights.append(MissionFlight(stored, home, Pose(home[0], home[1], 0.0), 0 if px4 else 1, px4=px4))
+        rates = ({"speed_m_s": px4m.SPEED_M_S, "up_m_s": px4m.UP_M_S, "down_m_s": px4m.DOWN_M_S,
+                  "land_m_s": px4m.LAND_M_S} if px4 else {})
+        flights.append(MissionFlight(stored, home, Pose(home[0], home[1], 0.0), 0 if px4 else 1, px4=px4, **rates))
     times, track = [], []
     t = 0.0
     while t <= max_s:

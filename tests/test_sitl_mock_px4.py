@@ -142,15 +142,14 @@ def test_starts_in_hold_refuses_to_arm_until_ready_takes_main_and_sub_mode_and_d
 
 
 def test_arming_in_auto_mission_takes_off_at_once(px4_fleet):
-    g = RawGcs(px4_fleet(speedup=20.0).ports[0])
+    f = px4_fleet(speedup=20.0)
+    g = RawGcs(f.ports[0])
     upload_raw(g, [item_msg(0, m.MAV_CMD_NAV_TAKEOFF, z=30.0), item_msg(1, m.MAV_CMD_NAV_LAND, z=0.0)])
     time.sleep(px4.ARM_READY_S / 20.0 + 0.2)
     assert _command(g, m.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_AUTO, px4.SUB_MISSION) == m.MAV_RESULT_ACCEPTED
     assert _command(g, m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED
     time.sleep(0.5)
-    g.backlog.clear()
-    pos = g.recv({"GLOBAL_POSITION_INT"})
-    assert pos.relative_alt > 3000          # climbing at MPC_Z_V_AUTO_UP (no MISSION_START needed)
+    assert f.call(lambda: f.vehicle(1).pose.alt_m) > 3.0   # climbing at MPC_Z_V_AUTO_UP (no MISSION_START needed)
 
 
 def test_home_position_only_once_known_and_no_statustext(px4_fleet):

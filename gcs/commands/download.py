@@ -9,6 +9,7 @@ from ..link import download_mission, home_position
 from ..mission.items import Mission
 from ..mission.waypoints import write_waypoints
 from ._vehicles import ProgressBars, add_link_flags, link_config, open_links
+from ..wording import count
 
 
 def add_parser(sub) -> None:
@@ -45,5 +46,5 @@ def run(args) -> int:
                         "no home item and sets home at its first position fix — wait for a GPS fix and download "
                         f"again; {out} not written")
     write_waypoints(Mission(tuple(items), autopilot=autopilot, home=home), out)
-    print(f"sysid {args.sysid}: {len(items)} items written to {out}")
+    print(f"sysid {args.sysid}: {count(len(items), 'item')} written to {out}")
     return 0
