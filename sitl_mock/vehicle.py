@@ -225,7 +225,9 @@ class Vehicle:
         return self.pose.alt_m > 0.05
 
     def warmup(self) -> Warmup:
-        return Warmup(0.0 if self.cfg.permissive else self.cfg.warmup_s, self.sim_t)
+        """The sensors' warm-up; PX4's lasts until arming is possible (measured 5–7 s, :data:`px4.ARM_READY_S`)."""
+        total = px4.ARM_READY_S if self.autopilot == "px4" else self.cfg.warmup_s
+        return Warmup(0.0 if self.cfg.permissive else total, self.sim_t)
 
     def flight_rates(self) -> dict:
         """Speeds of the kinematic flight from the parameters (cm -> m)."""
@@ -295,8 +297,7 @@ class Vehicle:
                 return
         if c == m.MAV_CMD_COMPONENT_ARM_DISARM:          # PX4 (sitl_mock/px4 behaviours: issue 15 point 3)
             if msg.param1 >= 0.5:
-                warming = not self.cfg.permissive and self.sim_t < px4.ARM_READY_S
-                if self.booting(now) or warming:
+                if self.booting(now) or not self.warmup().done:
                     self._ack_cmd(chan, msg, m.MAV_RESULT_TEMPORARILY_REJECTED)   # "heading estimate not stable"
                     return
                 self.set_armed(True, "")

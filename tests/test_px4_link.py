@@ -153,3 +153,18 @@ def test_one_udpin_link_sees_every_px4_vehicle_sending_to_the_gcs_port(tmp_path,
         held = [len(f.vehicle(s).items[0]) for s in (1, 2, 3)]
     out = capsys.readouterr().out
     assert out.count("ok: verified") == 3 and held == [6, 7, 8]
+
+
+def test_px4_start_sets_auto_mission_by_main_and_sub_mode_and_retries_an_early_arming_refusal():
+    from gcs.link import command
+    from gcs.link.autopilot import autopilot_for
+    from sitl_mock import px4
+    mission = sample_mission(2, autopilot="px4")
+    with fleet(autopilot="px4", speedup=2.0) as f, connect(f.urls[0], config=CFG) as link:
+        upload_mission(link, 1, mission.items)
+        t0 = f.call(lambda: f.vehicle(1).sim_t)
+        assert t0 < px4.ARM_READY_S                       # arming is still refused ("heading estimate not stable")
+        autopilot_for("px4").start(link, 1, command)
+        v = f.vehicle(1)
+        state = f.call(lambda: (v.armed, v.mode, v.sim_t, v.flight is not None))
+    assert state[0] and state[1] == px4.AUTO_MISSION and state[2] >= px4.ARM_READY_S and state[3]

@@ -12,8 +12,10 @@ AUTO -> MISSION_START, in quick succession.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
+from ..errors import LinkError
 from .connection import Link, m
 
 #: abort actions -> ArduCopter modes.  "hold" is BRAKE, QGroundControl's pause for ArduCopter: it stops
@@ -129,9 +131,20 @@ class Px4(Autopilot):
     def _mode(self, link: Link, sysid: int, sub: int, command, what: str) -> None:
         command(link, sysid, m.MAV_CMD_DO_SET_MODE, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4_AUTO, sub, what=what)
 
+    #: PX4 refuses to arm for its first ~5 s ("heading estimate not stable"), accepted at 5–7 s: retry this long
+    ARM_RETRY_S = 10.0
+
     def start(self, link: Link, sysid: int, command) -> None:
         self._mode(link, sysid, PX4_SUB["mission"], command, "AUTO.MISSION mode")
-        command(link, sysid, m.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="ARM")
+        end = time.monotonic() + self.ARM_RETRY_S
+        while True:
+            try:
+                command(link, sysid, m.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="ARM")
+                return
+            except LinkError:
+                if time.monotonic() >= end:
+                    raise
+                time.sleep(0.5)
 
     def set_action(self, link: Link, sysid: int, action: str, command) -> None:
         name = "LOITER" if action == "hold" else action.upper()

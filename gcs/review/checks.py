@@ -294,7 +294,8 @@ def default_endurance_s(d: PlanData) -> tuple[float | None, str]:
 
 
 def check_endurance(d: PlanData, endurance_s: float | None) -> tuple[CheckResult, float | None]:
-    """Flight time = path length / cruise speed + dwell at each loiter ≤ the usable endurance (s).
+    """Flight time = each leg's length / the speed in force + dwell at each loiter + the start hold ≤ the usable
+    endurance (s).
 
     The energy figure is the share of the usable endurance (battery) a flight uses.
     """
@@ -303,7 +304,8 @@ def check_endurance(d: PlanData, endurance_s: float | None) -> tuple[CheckResult
     else:
         source = "--endurance-s"
     dist = [path_length_m(u.path_m) for u in d.uavs]
-    times = [L / u.cruise_speed_m_s + float(u.dwell_s.sum()) for L, u in zip(dist, d.uavs)]
+    times = [u.flight_s if math.isfinite(u.flight_s) else L / u.cruise_speed_m_s + float(u.dwell_s.sum())
+             for L, u in zip(dist, d.uavs)]
     k = int(np.argmax(times))
     per = ", ".join(f"uav{u.sysid} {L / 1000:.2f} km {t / 60:.1f} min" for u, L, t in zip(d.uavs, dist, times))
     if endurance_s is None:

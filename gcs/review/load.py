@@ -67,6 +67,8 @@ class UavFlight:
     dwell_s: np.ndarray           # (N,) NAV_LOITER_TIME param1 per nav point (0 elsewhere)
     path_m: np.ndarray            # (P, 3) whole flight polyline, launch spot on the ground first
     cruise_speed_m_s: float       # the last DO_CHANGE_SPEED of the mission, else the manifest's
+    #: every leg at the DO_CHANGE_SPEED in force (else the manifest's speed) + dwell + NAV_DELAY holds (s)
+    flight_s: float = math.nan
 
     @property
     def name(self) -> str:
@@ -188,7 +190,8 @@ def _alt(item, home_alt_m: float) -> float:
 
 
 def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
-    """Reconstruct a UAV's flight from its items → (path (P, 3), nav (N, 3), nav seqs, nav cmds, dwell (N,), speed).
+    """Reconstruct a UAV's flight from its items → (path (P, 3), nav (N, 3), nav seqs, nav cmds, dwell (N,), speed,
+    timing), ``timing`` = (legs ((length m, speed in force m/s or NaN), …), hold s of NAV_DELAY items).
 
     Ground at ``launch_m`` → ``NAV_TAKEOFF``: vertical climb to its altitude (then
     to its lat/lon if given) → each waypoint/loiter: a straight leg →
@@ -201,9 +204,11 @@ def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
     cur = np.array([launch_m[0], launch_m[1], 0.0])
     pts, nav, seqs, cmds, dwell = [cur.copy()], [], [], [], []
     speed = math.nan
+    legs, holds = [], 0.0
 
     def goto(p):
         nonlocal cur
+        legs.append((float(np.linalg.norm(np.asarray(p, dtype=float) - cur)), speed))
         cur = np.asarray(p, dtype=float)
         pts.append(cur.copy())
 
@@ -214,6 +219,8 @@ def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
         c = it.command
         if c == C.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
             speed = float(it.param2)
+        elif c == C.MAV_CMD_NAV_DELAY:
+            holds += max(0.0, float(it.param1))       # the synchronised start's hold (gcs/mission/timing.py)
         elif c in TAKEOFF_COMMANDS:
             goto([cur[0], cur[1], _alt(it, home_alt)])
             xy = target_xy(it)
@@ -237,7 +244,7 @@ def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
     path = np.array(pts)
     keep = np.r_[True, np.any(np.abs(np.diff(path, axis=0)) > _SAME_M, axis=1)]
     return (_frozen(path[keep]), _frozen(np.array(nav).reshape(-1, 3)), tuple(seqs), tuple(cmds),
-            _frozen(dwell), speed)
+            _frozen(dwell), speed, (tuple(legs), holds))
 
 
 def _plan_diff(wp: Mission, plan_path: Path) -> tuple[str, ...]:
@@ -269,11 +276,14 @@ def _uav(directory: Path, u: dict, m: dict, site: Site, autopilot: str) -> UavFl
     mission = read_waypoints(directory / file, autopilot=autopilot)
     home = (_xy(site, mission.home.lat_deg, mission.home.lon_deg) if mission.home is not None
             else np.full(2, np.nan))
-    path, nav, seqs, cmds, dwell, speed = flown_path(mission, site, launch)
+    path, nav, seqs, cmds, dwell, speed, (legs, holds) = flown_path(mission, site, launch)
+    default = float(m["mission"]["cruise_speed_m_s"])
     if not math.isfinite(speed):
-        speed = float(m["mission"]["cruise_speed_m_s"])
+        speed = default
+    flight_s = sum(L / (v if math.isfinite(v) else default) for L, v in legs) + holds + float(np.sum(dwell))
     return UavFlight(sysid, str(u.get("role")), file, plan_file, mission, _plan_diff(mission, directory / plan_file),
-                     _frozen(off), _frozen(launch), _frozen(home), items, nav, seqs, cmds, dwell, path, speed)
+                     _frozen(off), _frozen(launch), _frozen(home), items, nav, seqs, cmds, dwell, path, speed,
+                     flight_s)
 
 
 def _hps(directory: Path, site: Site, points) -> np.ndarray:
