@@ -1,4 +1,4 @@
-"""Build ``examples/kawasaki_site.geojson`` and ``examples/kawasaki_raw_site.geojson``: sites (DESIGN.md §2)
+"""Build ``examples/kawasaki_site.geojson`` and ``examples/kawasaki_raw_site.geojson``: sites (docs/site-input.md)
 on real buildings of Kawasaki, Japan.
 
 Run from the repository root::

@@ -34,7 +34,7 @@ COMMANDS = {
     "review": "check a plan directory and write its HTML report",
     "upload": "upload a plan to its vehicles, read it back and verify it",
     "download": "read a vehicle's mission into a .waypoints file",
-    "fly": "fly an uploaded plan: verify, arm, start, follow until landed",
+    "fly": "fly an uploaded plan: check, wait until ready, arm, start, follow until landed",
 }
 
 EXIT_OK, EXIT_RUNTIME, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130

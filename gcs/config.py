@@ -1,6 +1,6 @@
 """Configuration: frozen dataclasses, TOML loading, defaults = the paper's values.
 
-Precedence is defaults < TOML file < command-line flags (DESIGN.md §3).  Every
+Precedence is defaults < TOML file < command-line flags (docs/cli.md).  Every
 field carries its unit in its name and a range; an unknown key or a value out
 of range raises :class:`~gcs.errors.ConfigError` naming ``section.key``.
 """

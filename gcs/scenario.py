@@ -1,4 +1,4 @@
-"""Synthetic sites: the paper's simulation scenario (Section IV) as a GeoJSON site (DESIGN.md §2).
+"""Synthetic sites: the paper's simulation scenario (Section IV) as a GeoJSON site (docs/site-input.md).
 
 The paper simulates a 2,000 m × 2,000 m × 200 m space with GUs from a Poisson
 point process (PPP), a 120–180 m flight band and obstacles.  It gives no

@@ -1,4 +1,4 @@
-"""Site input (DESIGN.md §2): a GeoJSON FeatureCollection → a validated, immutable :class:`Site`.
+"""Site input (docs/site-input.md): a GeoJSON FeatureCollection → a validated, immutable :class:`Site`.
 
 All geometry is held in the local metric frame of :mod:`gcs.geo` (east, north
 metres from home), so antimeridian-split shapes become one shape and every
@@ -109,7 +109,7 @@ class _Raw:
 
 def load_site(path: str | os.PathLike, *, home: tuple[float, float] | None = None,
               users: int | None = None, seed: int = 0, repair: bool = True) -> Site:
-    """Read and validate a site GeoJSON file (DESIGN.md §2); see :func:`parse_site`."""
+    """Read and validate a site GeoJSON file (docs/site-input.md); see :func:`parse_site`."""
     return parse_site(gj.read_json(path), source=os.fspath(path), home=home, users=users, seed=seed,
                       repair=repair)
 

@@ -1,4 +1,4 @@
-"""Site input contract (DESIGN.md §2): what load_site/parse_site accept, and every rejection."""
+"""Site input contract (docs/site-input.md): what load_site/parse_site accept, and every rejection."""
 
 from __future__ import annotations
 

@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
                                    "launch order, and follow the swarm until every vehicle has landed, reporting "
                                    "each hovering point (HP) reached and any breach of C3. Exit 1 if any vehicle "
                                    "did not complete its mission. Ctrl-C stops following and changes nothing "
-                                   "in the air (use `gcs abort`).")
+                                   "in the air (use gcs abort).")
     p.add_argument("dir", metavar="DIR", help="the plan directory that was uploaded")
     add_link_flags(p)
     add_sortie_flag(p, "fly")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 def add_parser(sub) -> None:
     p = sub.add_parser("review", help="check a plan directory and write its HTML report",
-                       description="Read the files `gcs plan` wrote (not the planner's memory), check obstacles, "
+                       description="Read the files gcs plan wrote (not the planner's memory), check obstacles, "
                                    "no-fly zones, the band, A2A range (C3), separation, coverage (C5), the link "
                                    "budget, item limits, endurance, the way home and the formation; print the "
                                    "checks and write a self-contained HTML report. Exit 1 if a check fails.")

@@ -13,7 +13,7 @@ def add_parser(sub) -> None:
     from ..scenario import DEFAULT_LAT, DEFAULT_LON
 
     p = sub.add_parser("scenario", help="write a synthetic site GeoJSON (the paper's scenario)",
-                       description="Write the paper's Section IV scenario as a site (DESIGN.md §2): a "
+                       description="Write the paper's Section IV scenario as a site (docs/site-input.md): a "
                                    "2000 m × 2000 m area, GUs from a seeded Poisson point process, seeded "
                                    "random buildings (some above the 120–180 m band, some inside it, most "
                                    "below), one or two no-fly zones and a free home point.")

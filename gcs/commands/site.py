@@ -10,7 +10,7 @@ from ._common import add_config_flags, add_site_flags, config_from_args
 
 def add_parser(sub) -> None:
     p = sub.add_parser("site", help="validate a site GeoJSON and print a summary",
-                       description="Validate a site (DESIGN.md §2) and print area, users, obstacles, "
+                       description="Validate a site (docs/site-input.md) and print area, users, obstacles, "
                                    "no-fly zones, the grid at the configured Δl and the derived radii.")
     p.add_argument("site", metavar="SITE.geojson", help="the site file")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")

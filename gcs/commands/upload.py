@@ -19,9 +19,9 @@ def add_parser(sub) -> None:
                                    "sysid (all at once), read every mission back and compare every field. Exit 0 "
                                    "only if every vehicle holds exactly its mission (fields the autopilot is "
                                    "known to rewrite are accepted and listed).")
-    p.add_argument("dir", metavar="DIR", help="a directory written by `gcs plan --out DIR`")
+    p.add_argument("dir", metavar="DIR", help="a folder written by gcs plan --out DIR")
     p.add_argument("--force", action="store_true",
-                   help="upload even if `gcs review DIR` fails (not recommended: fix the plan instead)")
+                   help="upload even if gcs review DIR fails (not recommended: fix the plan instead)")
     add_link_flags(p)
     add_sortie_flag(p, "upload")
     p.set_defaults(func=run)

@@ -160,7 +160,11 @@ def plot(path: Path, rows, methods, users=USERS, n_max: int = N_MAX) -> None:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``coverage`` under ``gcs experiment``."""
     p = subparsers.add_parser("coverage", help="Fig. 3: coverage rate vs number of HPs, per method",
-                              description=__doc__.split("\n\n")[1] if __doc__ else None)
+                              description="Fig. 3: run the paper's scenario (a 2000 m x 2000 m area, r_s = 500 m, "
+                                          "M = 30, 35, 40, 45, 50 GUs from a Poisson point process, N = 1 to 10 "
+                                          "HPs) for seeds 0 to S-1 and write DIR/coverage.csv (method, users, hps, "
+                                          "seed, rate), DIR/coverage.png (mean coverage rate against N) and "
+                                          "DIR/summary.csv (mean rate at N = 6, mean HPs to reach 90 %), atomically.")
     add_out_flags(p)
     p.add_argument("--seeds", type=int, default=20, metavar="S", help="seeds 0..S-1 per M (default 20)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), metavar="METHOD",

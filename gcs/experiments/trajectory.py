@@ -304,7 +304,11 @@ def _hps_sets(text: str) -> tuple[int, ...]:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``trajectory`` under ``gcs experiment``."""
     p = subparsers.add_parser("trajectory", help="Fig. 5: tour length of qlearning, qlutp, qlutp*, exact",
-                              description=__doc__.split("\n\n")[1] if __doc__ else None)
+                              description="Fig. 5: on the paper's scenario, for each seed and each HP count N, fly the "
+                                          "same K-means HPs in the same exact order with qlearning, qlutp, qlutp* "
+                                          "(40 episodes per leg, no fallback) and the exact planner, and write "
+                                          "DIR/trajectory.csv (method, hps, seed, steps, length_m, reached) and "
+                                          "DIR/trajectory.png (mean tour steps and length per method), atomically.")
     add_out_flags(p)
     p.add_argument("--seeds", type=int, default=10, metavar="S", help="scenario seeds 0..S-1 (default 10)")
     p.add_argument("--hps-sets", type=_hps_sets, default=HPS_SETS, metavar="N,N,..",

@@ -1,4 +1,4 @@
-"""gcs.link: MAVLink links, mission upload/download/verify, signing (DESIGN.md §1, issue 6).
+"""gcs.link: MAVLink links, mission upload/download/verify, signing.
 
     link = connect("tcp:127.0.0.1:5760", signing_key=load_key("key.hex"), config=cfg.link)
     vehicles = discover(link, 2.0)                       # {sysid: VehicleInfo}

@@ -1,4 +1,4 @@
-"""Mission items of one UAV from its flight path and the mission template (DESIGN.md §4).
+"""Mission items of one UAV from its flight path and the mission template (docs/output-files.md).
 
 What a mission flies: take off vertically at the UAV's own launch spot to its
 cruise level, set the cruise speed, join its formation slot, follow the head's

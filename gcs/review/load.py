@@ -1,4 +1,4 @@
-"""Reading a plan directory back (DESIGN.md §4) and reconstructing what each UAV will fly.
+"""Reading a plan directory back (docs/output-files.md) and reconstructing what each UAV will fly.
 
 The review trusts only the files ``gcs plan`` wrote: ``manifest.json``, every
 ``uav<sysid>.waypoints`` (parsed with :func:`~gcs.mission.waypoints.read_waypoints`),
