@@ -30,8 +30,11 @@ nearest free layer of the band), so they need no snapping.  The grid-free
 variant :func:`select_hps_free` (used by the Fig. 3 experiment) places HPs
 anywhere in the plane.
 
-Coverage is horizontal: a GU is covered when its horizontal distance to an HP
-is ≤ r_s (r_s already accounts for the altitude h, eq. 4).
+What counts as covered is a *coverage model* (:mod:`gcs.footprint`): a plan
+always uses :class:`~gcs.footprint.FlownCoverage` (a GU is served iff a tail's
+service station at the HP is within the A2G slant range d_jm of it); a bare
+number r_s selects the paper's disc abstraction :class:`~gcs.footprint.DiscCoverage`
+(horizontal distance ≤ r_s, eq. 3-4), which Fig. 3's ``--coverage-model disc`` uses.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ import numpy as np
 from . import deploy_methods as dm
 from .config import DeployConfig
 from .errors import ConfigError, CoverageError, SiteError, UnreachableError
+from .footprint import DiscCoverage, FlownCoverage
 from .grid import Grid
 
 TOL_M = dm.TOL_M
@@ -79,6 +83,8 @@ class Deployment:
     threshold: float         # Υ_Th
     raw_xy: np.ndarray       # (N, 2) the method's positions before snapping (centroids for kmeans)
     moved: tuple = ()        # ((hp index, (e, n) from, (e, n) to, reason), ...) for relocated HPs
+    offsets_m: np.ndarray | None = None   # (N, U, 3) hover offset of every UAV at each HP (flown model)
+    model: object = None     # the coverage model (DiscCoverage or FlownCoverage)
 
     @property
     def n_hps(self) -> int:
@@ -104,12 +110,37 @@ def coverage_rate(users_xy: np.ndarray, hps_xy: np.ndarray, radius_m: float) -> 
                           users=m, covered_count=count)
 
 
+def coverage_of(users_xy: np.ndarray, hps_m: np.ndarray, model, cells=None) -> CoverageReport:
+    """Coverage rate Υ, eq. (3), of HPs (N, 3) under a coverage model (each GU counted once)."""
+    users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
+    hps = np.asarray(hps_m, dtype=float).reshape(-1, 3)
+    covers = model.covers(users, hps, cells) if len(hps) else np.zeros((0, len(users)), dtype=bool)
+    covered = covers.any(axis=0)
+    m, count = users.shape[0], int(covered.sum())
+    return CoverageReport(rate=count / m if m else 1.0, covered=_frozen(covered), covers=_frozen(covers),
+                          users=m, covered_count=count)
+
+
+def as_model(radius_or_model):
+    """A coverage model: a number r_s is the paper's disc (DiscCoverage), a model passes through."""
+    if isinstance(radius_or_model, (DiscCoverage, FlownCoverage)):
+        return radius_or_model
+    return DiscCoverage(float(radius_or_model))
+
+
+def _how(model) -> str:
+    if isinstance(model, FlownCoverage):
+        return f"served as flown, r_s = {model.radius_m:.1f} m"
+    return f"within r_s = {model.radius_m:.1f} m"
+
+
 def required_covered(threshold: float, m: int) -> int:
     """Fewest covered GUs out of ``m`` with covered / M ≥ Υ_Th (constraint C5)."""
     return min(m, max(0, math.ceil(threshold * m - 1e-9)))
 
 
-def _check_inputs(users_xy, radius_m: float) -> np.ndarray:
+def _check_inputs(users_xy, model) -> np.ndarray:
+    radius_m = model.radius_m
     users = np.asarray(users_xy, dtype=float)
     if users.ndim != 2 or users.shape[1] != 2 or users.shape[0] == 0:
         raise SiteError("deploy: no ground users (GUs) to cover: add 'user' points to the site or pass --users N")
@@ -164,7 +195,7 @@ def _blocked_reason(grid: Grid, i: int, j: int, k0: int) -> str:
     return "in a blocked cube"
 
 
-def _place_on_grid(centroids, labels, users, grid: Grid, k0: int, radius_m: float, search_m: float):
+def _place_on_grid(centroids, labels, users, grid: Grid, k0: int, model, search_m: float):
     """Put each centroid on a free cube: its own cube at layer k0 if free, else the best free cube nearby.
 
     A relocated HP goes to the free cube within ``search_m`` of its centroid —
@@ -177,10 +208,10 @@ def _place_on_grid(centroids, labels, users, grid: Grid, k0: int, radius_m: floa
     cells = np.zeros((len(centroids), 3), dtype=np.int64)
     used = np.zeros(grid.shape, dtype=bool)
     moved = []
-    r2 = (radius_m + TOL_M) ** 2
     for n, (cx, cy) in enumerate(centroids):
         ci, cj = (int(v) for v in grid.cell_of(cx, cy))
-        if 0 <= ci < nx and 0 <= cj < ny and free[ci, cj, k0] and not used[ci, cj, k0]:
+        if 0 <= ci < nx and 0 <= cj < ny and free[ci, cj, k0] and not used[ci, cj, k0] and \
+                np.all(np.isfinite(model.offsets(np.zeros((1, 3)), np.array([[ci, cj, k0]])))):
             cells[n] = (ci, cj, k0)
             used[ci, cj, k0] = True
             continue
@@ -199,13 +230,15 @@ def _place_on_grid(centroids, labels, users, grid: Grid, k0: int, radius_m: floa
             ex, nn = grid.x0 + (ii + 0.5) * grid.cell_m, grid.y0 + (jj + 0.5) * grid.cell_m
             dist = np.hypot(ex - cx, nn - cy)
             mine = users[labels == n]
-            score = ((ex[:, None] - mine[None, :, 0]) ** 2 + (nn[:, None] - mine[None, :, 1]) ** 2 <= r2).sum(1)
             for layers in ([k0], sorted(range(nz), key=lambda k: (abs(k - k0), -k))):
                 kk = np.full(ii.size, -1, dtype=np.int64)
                 for k in reversed(layers):
                     ok = free[ii, jj, k] & ~used[ii, jj, k]
                     kk[ok] = k
-                cand = np.flatnonzero((kk >= 0) & (dist <= search_m))
+                cube = np.column_stack([ii, jj, np.maximum(kk, 0)])
+                score = model.covers(mine, _centres(grid, cube), cube).sum(1)
+                hover_ok = np.all(np.isfinite(model.offsets(np.zeros((len(cube), 3)), cube)), axis=(1, 2))
+                cand = np.flatnonzero((kk >= 0) & (dist <= search_m) & hover_ok)
                 if cand.size:
                     best = cand[np.lexsort((cand, dist[cand], -score[cand]))[0]]
                     pick = (int(ii[best]), int(jj[best]), int(kk[best]))
@@ -238,7 +271,7 @@ class _Where:
     k0: int
     altitude_m: float
     search_m: float
-    radius_m: float
+    model: object
 
 
 def _kmeans_hps(users, n, cfg, seed, where: _Where):
@@ -247,25 +280,32 @@ def _kmeans_hps(users, n, cfg, seed, where: _Where):
     if where.grid is None:
         hps = np.column_stack([cent, np.full(n, where.altitude_m)])
         return hps, np.full((n, 3), -1, np.int64), cent, ()
-    cells, moved = _place_on_grid(cent, labels, users, where.grid, where.k0, where.radius_m, where.search_m)
+    cells, moved = _place_on_grid(cent, labels, users, where.grid, where.k0, where.model, where.search_m)
     return _centres(where.grid, cells), cells, cent, moved
 
 
-def _problem(users, radius_m: float, where: _Where, exact: bool):
-    """Candidate HP positions → (CoverProblem, (P, 3) positions, (P, 3) cells)."""
+def _problem(users, model, where: _Where, exact: bool):
+    """Candidate HP positions → (CoverProblem, (P, 3) positions, (P, 3) cells), sets from the model."""
     if where.grid is None:
-        pts = dm.circle_candidates(users, radius_m)
+        pts = model.candidates(users, where.altitude_m)
+        if len(pts) > dm.MAX_CANDIDATES:
+            raise dm.PlanningError(f"deploy: {len(users)} GUs give {len(pts)} grid-free candidates, more than "
+                                   f"{dm.MAX_CANDIDATES}; place HPs on a grid (select_hps)")
         pos = np.column_stack([pts, np.full(len(pts), where.altitude_m)])
-        cells = np.full((len(pts), 3), -1, np.int64)
+        cells = None
         prefer = None
     else:
         i, j, k, prefer = _grid_columns(where.grid, where.k0)
         cells = np.column_stack([i, j, k]).astype(np.int64)
         pos = _centres(where.grid, cells)
-    return dm.build_problem(users, pos[:, :2], radius_m, prefer=prefer, drop_dominated=exact), pos, cells
+    inside = model.covers(users, pos, cells)
+    problem = dm.build_problem(users, pos[:, :2], None, prefer=prefer, drop_dominated=exact, inside=inside)
+    if cells is None:
+        cells = np.full((len(pos), 3), -1, np.int64)
+    return problem, pos, cells
 
 
-def _search_kmeans(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, need: int):
+def _search_kmeans(users, model, n_fixed, cfg: DeployConfig, seed, where: _Where, need: int):
     """Algorithm 1 for a fixed N, or N = 1, 2, … until Υ_Th → (solution or None, best (count, N), note)."""
     if n_fixed is not None:
         return _kmeans_hps(users, n_fixed, cfg, seed, where), None, ""
@@ -276,7 +316,7 @@ def _search_kmeans(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Wh
         except UnreachableError as exc:
             last_err = exc
             continue
-        count = coverage_rate(users, cand[0], radius_m).covered_count
+        count = coverage_of(users, cand[0], model, _cells_or_none(cand[1])).covered_count
         if count >= need:
             return cand, None, ""
         if best is None or count > best[0]:
@@ -284,11 +324,16 @@ def _search_kmeans(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Wh
     return None, best, (f"; some N could not be placed: {last_err}" if last_err is not None else "")
 
 
-def _search_cover(users, radius_m, n_fixed, cfg: DeployConfig, where: _Where, need: int):
+def _cells_or_none(cells):
+    cells = np.asarray(cells)
+    return None if cells.size == 0 or (cells < 0).any() else cells
+
+
+def _search_cover(users, model, n_fixed, cfg: DeployConfig, where: _Where, need: int):
     """Greedy or exact for a fixed N, or the fewest N reaching Υ_Th → (solution or None, best, note)."""
     m = users.shape[0]
-    problem, pos, cells = _problem(users, radius_m, where, exact=(cfg.method == "exact"))
-    note = (f"; only {problem.coverable} of {m} GUs lie within r_s of a free cube"
+    problem, pos, cells = _problem(users, model, where, exact=(cfg.method == "exact"))
+    note = (f"; only {problem.coverable} of {m} GUs can be served from a free cube"
             if where.grid is not None and problem.coverable < m else "")
     best = None
     if n_fixed is not None:
@@ -314,29 +359,32 @@ def _search_cover(users, radius_m, n_fixed, cfg: DeployConfig, where: _Where, ne
     return (pos[src], cells[src], pos[src, :2], ()), None, note
 
 
-def _select(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, enforce: bool) -> Deployment:
+def _select(users, model, n_fixed, cfg: DeployConfig, seed, where: _Where, enforce: bool) -> Deployment:
     m = users.shape[0]
     need = required_covered(cfg.threshold, m)
     method = cfg.method
     if method == "kmeans":
-        sol, best, note = _search_kmeans(users, radius_m, n_fixed, cfg, seed, where, need)
+        sol, best, note = _search_kmeans(users, model, n_fixed, cfg, seed, where, need)
     else:
-        sol, best, note = _search_cover(users, radius_m, n_fixed, cfg, where, need)
+        sol, best, note = _search_cover(users, model, n_fixed, cfg, where, need)
     if sol is None:
         count, n = best if best is not None else (0, 0)
         raise CoverageError(
             f"deploy: no N <= {cfg.max_hps} HPs reaches Υ_Th = {cfg.threshold:g} with --hp-method {method}: "
-            f"the best is Υ = {count / m:.3f} ({count}/{m} GUs) at N = {n}{note}; try a larger --radius, "
-            "a lower --threshold or a larger --max-hps (deploy.max_hps)")
+            f"the best is Υ = {count / m:.3f} ({count}/{m} GUs {_how(model)}) "
+            f"at N = {n}{note}; try a lower --threshold, a larger --max-hps (deploy.max_hps), more tails, "
+            "a stronger radio or (disc model) a larger --radius")
     hps, cell_idx, raw, moved = sol
-    report = coverage_rate(users, hps, radius_m)
+    cells = _cells_or_none(cell_idx)
+    report = coverage_of(users, hps, model, cells)
     dep = Deployment(hps_m=_frozen(hps), cells=_frozen(cell_idx), coverage=report, method=method,
-                     radius_m=float(radius_m), threshold=float(cfg.threshold), raw_xy=_frozen(raw), moved=moved)
+                     radius_m=float(model.radius_m), threshold=float(cfg.threshold), raw_xy=_frozen(raw),
+                     moved=moved, offsets_m=_frozen(model.offsets(hps, cells)), model=model)
     if enforce and n_fixed is not None and report.covered_count < need:
         raise CoverageError(
             f"deploy: --hps {n_fixed} with --hp-method {method} gives Υ = {report.rate:.3f} "
             f"({report.covered_count}/{m} GUs) < Υ_Th = {cfg.threshold:g}{note}; use more HPs (or omit --hps "
-            "to search the fewest), a larger --radius or a lower --threshold")
+            "to search the fewest) or a lower --threshold")
     return dep
 
 
@@ -353,11 +401,12 @@ def select_hps(users_xy: np.ndarray, grid: Grid, radius_m: float, altitude_m: fl
     reached (for a fixed N only if ``enforce_threshold``), UnreachableError when a
     K-means HP cannot be put on a free cube.
     """
-    users = _check_inputs(users_xy, radius_m)
-    search = deploy_cfg.search_radius_m if deploy_cfg.search_radius_m is not None else float(radius_m)
+    model = as_model(radius_m)
+    users = _check_inputs(users_xy, model)
+    search = deploy_cfg.search_radius_m if deploy_cfg.search_radius_m is not None else float(model.radius_m)
     where = _Where(grid=grid, k0=grid.layer_of(altitude_m), altitude_m=float(altitude_m), search_m=search,
-                   radius_m=float(radius_m))
-    return _select(users, float(radius_m), deploy_cfg.hps, deploy_cfg, seed, where, enforce_threshold)
+                   model=model)
+    return _select(users, model, deploy_cfg.hps, deploy_cfg, seed, where, enforce_threshold)
 
 
 def select_hps_free(users_xy: np.ndarray, radius_m: float, n: int | None = None,
@@ -370,26 +419,30 @@ def select_hps_free(users_xy: np.ndarray, radius_m: float, n: int | None = None,
     as candidates, a sufficient set for discs (see :mod:`gcs.deploy_methods`).
     """
     cfg = cfg or DeployConfig()
-    users = _check_inputs(users_xy, radius_m)
-    where = _Where(grid=None, k0=-1, altitude_m=float(altitude_m), search_m=0.0, radius_m=float(radius_m))
-    return _select(users, float(radius_m), cfg.hps if n is None else n, cfg, seed, where, enforce_threshold)
+    model = as_model(radius_m)
+    users = _check_inputs(users_xy, model)
+    where = _Where(grid=None, k0=-1, altitude_m=float(altitude_m), search_m=0.0, model=model)
+    return _select(users, model, cfg.hps if n is None else n, cfg, seed, where, enforce_threshold)
 
 
-def coverage_sweep(users_xy: np.ndarray, radius_m: float, n_max: int, cfg: DeployConfig,
-                   seed: int) -> np.ndarray:
+def coverage_sweep(users_xy: np.ndarray, radius_m, n_max: int, cfg: DeployConfig,
+                   seed: int, altitude_m: float = 0.0) -> np.ndarray:
     """Grid-free best coverage Υ for N = 1 … n_max with ``cfg.method`` → (n_max,) rates (Fig. 3).
 
     kmeans: Algorithm 1 with N clusters; greedy: its N-step result after
     refinement; exact: the maximum-coverage MILP with N discs.  Each rate is
     :func:`coverage_rate` of the positions returned.
     """
-    users = _check_inputs(users_xy, radius_m)
+    model = as_model(radius_m)
+    users = _check_inputs(users_xy, model)
     m = users.shape[0]
     if cfg.method == "kmeans":
-        return np.array([coverage_rate(users, kmeans_centroids(users, min(n, m), cfg, seed)[0], radius_m).rate
-                         for n in range(1, n_max + 1)])
-    where = _Where(grid=None, k0=-1, altitude_m=0.0, search_m=0.0, radius_m=float(radius_m))
-    problem, pos, _ = _problem(users, radius_m, where, exact=(cfg.method == "exact"))
+        def at(n):
+            cent = kmeans_centroids(users, min(n, m), cfg, seed)[0]
+            return coverage_of(users, np.column_stack([cent, np.full(len(cent), altitude_m)]), model).rate
+        return np.array([at(n) for n in range(1, n_max + 1)])
+    where = _Where(grid=None, k0=-1, altitude_m=float(altitude_m), search_m=0.0, model=model)
+    problem, pos, _ = _problem(users, model, where, exact=(cfg.method == "exact"))
     if cfg.method == "greedy":
         sels = dm.greedy_sweep(problem, n_max)
     else:
@@ -399,4 +452,4 @@ def coverage_sweep(users_xy: np.ndarray, radius_m: float, n_max: int, cfg: Deplo
                 sels.append(sels[-1])      # everything coverable is covered: more discs cannot help
             else:
                 sels.append(dm.exact_max_cover(problem, n, cfg.time_limit_s))
-    return np.array([coverage_rate(users, pos[problem.source[s]], radius_m).rate for s in sels])
+    return np.array([coverage_of(users, pos[problem.source[s]], model).rate for s in sels])

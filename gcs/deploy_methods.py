@@ -56,29 +56,34 @@ class CoverProblem:
         return self.sets.shape[1]
 
 
-def cover_bits(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float):
+def cover_bits(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float | None, inside=None):
     """Which GUs each point covers, packed: (bits (P, ⌈M/8⌉) uint8, count (P,), spread_m (P,)).
 
-    ``spread_m`` is the distance from the point to the mean of the GUs it covers
-    (inf when it covers none), used to pick a central representative.
+    Covered is horizontal distance ≤ ``radius_m``, or the given (P, M) bool ``inside``
+    (a coverage model's sets, :mod:`gcs.footprint`).  ``spread_m`` is the distance from
+    the point to the mean of the GUs it covers (inf when it covers none), used to pick a
+    central representative.
     """
     users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
     pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
     m = users.shape[0]
-    r2 = (radius_m + TOL_M) ** 2
+    r2 = (radius_m + TOL_M) ** 2 if inside is None else 0.0
     bits = np.zeros((pts.shape[0], (m + 7) // 8), dtype=np.uint8)
     count = np.zeros(pts.shape[0], dtype=np.int64)
     spread = np.full(pts.shape[0], np.inf)
     step = max(1, _CHUNK // max(m, 1))
     for a in range(0, pts.shape[0], step):
         p = pts[a:a + step]
-        d2 = (p[:, None, 0] - users[None, :, 0]) ** 2 + (p[:, None, 1] - users[None, :, 1]) ** 2
-        inside = d2 <= r2
-        bits[a:a + step] = np.packbits(inside, axis=1)
-        c = inside.sum(axis=1)
+        if inside is None:
+            d2 = (p[:, None, 0] - users[None, :, 0]) ** 2 + (p[:, None, 1] - users[None, :, 1]) ** 2
+            chunk = d2 <= r2
+        else:
+            chunk = np.asarray(inside[a:a + step], dtype=bool)
+        bits[a:a + step] = np.packbits(chunk, axis=1)
+        c = chunk.sum(axis=1)
         count[a:a + step] = c
         with np.errstate(invalid="ignore", divide="ignore"):
-            mean = (inside.astype(float) @ users) / c[:, None]
+            mean = (chunk.astype(float) @ users) / c[:, None]
             spread[a:a + step] = np.where(c > 0, np.hypot(*(p - mean).T), np.inf)
     return bits, count, spread
 
@@ -101,9 +106,11 @@ def circle_candidates(users_xy: np.ndarray, radius_m: float) -> np.ndarray:
     return np.concatenate([users, mid + h[:, None] * perp, mid - h[:, None] * perp])
 
 
-def build_problem(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float,
-                  prefer: np.ndarray | None = None, drop_dominated: bool = False) -> CoverProblem:
+def build_problem(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float | None,
+                  prefer: np.ndarray | None = None, drop_dominated: bool = False, inside=None) -> CoverProblem:
     """Merge candidates with equal GU sets, drop empty ones (and, optionally, dominated ones).
+
+    The sets are the discs of ``radius_m``, or ``inside`` (P, M) bool when given.
 
     ``prefer`` (P,) ranks candidates (lower is better, e.g. 1 for a cube off the
     swarm layer); among equal sets the preferred, then most central, one is kept.
@@ -112,7 +119,7 @@ def build_problem(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float,
     users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
     pts = np.asarray(points_xy, dtype=float).reshape(-1, 2)
     m = users.shape[0]
-    bits, count, spread = cover_bits(users, pts, radius_m)
+    bits, count, spread = cover_bits(users, pts, radius_m, inside)
     prefer = np.zeros(pts.shape[0]) if prefer is None else np.asarray(prefer, dtype=float)
     order = np.lexsort((np.arange(pts.shape[0]), spread, prefer))
     order = order[count[order] > 0]

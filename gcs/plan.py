@@ -10,6 +10,12 @@ for every UAV of the swarm wherever it sits in the formation, so every UAV's
 path — the head's shifted by its offset — keeps the clearance.  The whole
 flights (take-off, join, cruise, return, landing) are then checked again on the
 true obstacles and for pairwise separation; a plan that fails is refused.
+
+Hover formation (:mod:`gcs.footprint`): at each HP the tails leave their cruise
+slots for their service stations (within r_ij − margin of the head, C3) and
+come back before the swarm moves on; the station moves are checked on the true
+obstacles like every other segment, and the HPs are chosen against the
+footprint those stations really serve (a GU within d_jm, slant, of a tail).
 """
 
 from __future__ import annotations
@@ -25,16 +31,17 @@ from shapely.geometry import Point
 
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
-from .errors import SafetyError, UnreachableError
+from .errors import ConfigError, SafetyError, UnreachableError
+from .footprint import FlownCoverage, HoverFormation, hover_formation, hover_reach_m, nominal_radius_m, station_fractions
 from .grid import Grid, build_grid
 from .mission.build import build_mission
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
-from .radio import a2a_range_m, swarm_radius_m
+from .radio import a2a_range_m, a2g_max_distance_m
 from .route import Route, plan_route
 from .site import Site
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
-                    head_alt_range_m, launch_spots, swarm_paths, tracks_for)
+                    head_alt_range_m, hover_tracks, launch_spots, swarm_paths)
 from .trajectory.search import distances_from
 from .trajectory.smooth import segment_is_clear
 
@@ -53,14 +60,17 @@ class SwarmPlan:
     world: Grid                  # the true band and obstacles (clearance only)
     planning: Grid               # the head's grid: formation-dilated, stack-raised obstacles
     deployment: Deployment
-    radius_m: float              # r_s at the coverage altitude
-    coverage_alt_m: float        # the highest altitude a UAV hovers at (smallest radius, eq. 13)
+    radius_m: float              # r_s: inscribed radius of the served footprint with the head at coverage_alt_m
+    coverage_alt_m: float        # the head's nominal hover altitude, where r_s holds
     route: Route
     spots_m: np.ndarray          # (K+1, 2) launch spots, east/north m from home
     paths_m: tuple[np.ndarray, ...]   # whole flight of every UAV (spot → … → spot)
     separation_m: float          # least distance between any two UAVs' paths
     missions: tuple[Mission, ...]
     return_note: str = ""        # how the way home was chosen when the template asks for RTL
+    hover: HoverFormation | None = None   # cruise slots and service stations
+    tracks_m: tuple[np.ndarray, ...] = ()  # every UAV's cruise track with its hover moves
+    loiter_index: tuple[int, ...] = ()     # index in tracks_m of the loiter at each HP, visiting order
 
     @property
     def hp_order(self) -> tuple[int, ...]:
@@ -114,13 +124,11 @@ def _home_cell(grid: Grid, k: int) -> tuple[int, int, int]:
     return int(free[best, 0]), int(free[best, 1]), int(k)
 
 
-def _spot_ok(site: Site, world: Grid, formation: Formation, track: np.ndarray,
-             clearance_m: float) -> Callable[[np.ndarray], bool]:
+def _spot_ok(site: Site, world: Grid, tracks, clearance_m: float) -> Callable[[np.ndarray], bool]:
     """Launch spots must stand clear of every obstacle (by the clearance) and outside no-fly zones,
     and each UAV's level transit between its spot and its slot must be clear too."""
     shapes = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
     tree = shapely.STRtree(shapes) if shapes else None
-    tracks = tracks_for(track, formation)
 
     def accept(spots: np.ndarray) -> bool:
         pts = shapely.points(np.asarray(spots, dtype=float))
@@ -187,65 +195,128 @@ def _blocker(site: Site, p, q, clearance_m: float) -> str:
     return f"comes {d:.1f} m from {what}, inside the {clearance_m:g} m clearance"
 
 
+def _hover(cfg: PlanConfig, formation: Formation) -> HoverFormation:
+    return hover_formation(formation.offsets_m, formation.a2a_range_m, formation.a2a_margin_m,
+                           a2g_max_distance_m(cfg.radio))
+
+
+def coverage_model(cfg: PlanConfig, hover: HoverFormation, head_alt_m: float, fractions=None) -> FlownCoverage:
+    """The as-flown coverage model of a plan; ``--radius`` above what the link model serves is refused."""
+    r_s = nominal_radius_m(hover, head_alt_m)
+    cap = cfg.radio.radius_m
+    if cap is not None and cap > r_s + 1e-6:
+        raise ConfigError(f"radio.radius_m (--radius) = {cap:g} m is beyond what the link model serves: "
+                          f"r_s = {r_s:.1f} m with the head hovering at {head_alt_m:g} m (the tails' A2G discs, "
+                          f"d_jm = {hover.d_jm:.1f} m, around stations within r_ij - margin = {hover.reach_m:.1f} m); "
+                          "drop --radius, or change the radio parameters")
+    return FlownCoverage(hover, r_s if cap is None else float(cap), fractions, cap)
+
+
+@dataclass(frozen=True)
+class SwarmCoverage:
+    """r_s as every command shows it: the served footprint of the full hover stations (gcs/footprint.py)."""
+
+    radius_m: float               # r_s: inscribed radius with the head at head_alt_m (or --radius, below it)
+    model_radius_m: float         # what the link model gives there
+    head_alt_m: float             # nominal head hover altitude: the planning layer nearest radio.altitude_m
+    station_alts_m: tuple[float, ...]   # the serving UAVs' hover altitudes there
+    d_jm: float
+    reach_m: float                # stations within this of the head (3D): r_ij - margin
+    capped: bool                  # --radius given (at or below the model)
+
+
+def swarm_coverage(cfg: PlanConfig) -> SwarmCoverage:
+    """The swarm's coverage radius r_s at its nominal hover altitude, as the plan will use it.
+
+    ConfigError when ``--radius`` exceeds what the link model serves there.
+    """
+    from .grid import _layers
+    formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
+    hover = _hover(cfg, formation)
+    lo, hi = head_alt_range_m(formation, cfg.grid)
+    z = _layers(dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi), cfg.grid.cell_m)
+    head_alt = float(z[int(np.argmin(np.abs(z - cfg.radio.altitude_m)))])
+    model = coverage_model(cfg, hover, head_alt)
+    alts = tuple(float(head_alt + hover.station_m[s, 2]) for s in hover.servers)
+    return SwarmCoverage(model.radius_m, nominal_radius_m(hover, head_alt), head_alt, alts, hover.d_jm,
+                         hover.reach_m, model.cap_m is not None)
+
+
+def _deploy(site: Site, cfg: PlanConfig, world: Grid, planning: Grid, hover: HoverFormation, k: int):
+    """Home cell and HPs on ``planning`` (layer ``k`` preferred) against the served footprint."""
+    home = _home_cell(planning, k)
+    reach = _reachable(planning, home)
+    hover_alt = float(planning.z_m[k])
+    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover))
+    return home, select_hps(site.users, reach, model, hover_alt, cfg.deploy, cfg.seed)
+
+
+def _flown_tracks(track, route: Route, formation: Formation, dep: Deployment):
+    order = [v - 1 for v in route.order[1:]]
+    return hover_tracks(track, route.hp_vertex, formation, dep.offsets_m[order])
+
+
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
-    # the head may fly anywhere on its grid (bbox + R), a tail R farther out: the true grid spans both
-    world = build_grid(site, cfg.grid, extra_margin_m=2 * formation_radius_m(formation) + cfg.grid.cell_m)
+    hover = _hover(cfg, formation)
+    # the head may fly anywhere on its grid (bbox + R), a tail its hover reach farther out
+    world = build_grid(site, cfg.grid, extra_margin_m=formation_radius_m(formation) + hover_reach_m(hover)
+                       + cfg.grid.cell_m)
     planning = _planning_grid(site, cfg, formation)
     k0 = planning.layer_of(cfg.radio.altitude_m)
     hover_alt = float(planning.z_m[k0])
-    coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
-    radius = swarm_radius_m(coverage_alt, cfg.radio)
-    home = _home_cell(planning, k0)
-    dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
+    coverage_model(cfg, hover, hover_alt)          # refuse a --radius beyond the link model first
+    home, dep = _deploy(site, cfg, world, planning, hover, k0)
     tick = (lambda d, t: progress("route", d, t)) if progress else None
     route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
     track = route.polyline_m
+    tracks, loiter = _flown_tracks(track, route, formation, dep)
     try:
-        paths, spots, sep = _flights(site, cfg, formation, track,
-                                     _spot_ok(site, world, formation, track, cfg.grid.clearance_m))
+        paths, spots, sep = _flights(site, cfg, formation, track, tracks,
+                                     _spot_ok(site, world, tracks, cfg.grid.clearance_m))
     except SafetyError:
         if np.ptp(track[:, 2]) == 0:
             raise
         # a head track that changes level can bring two stacked paths together: fly one level
         planning = _planning_grid(site, cfg, formation, single_alt_m=hover_alt)
-        home = _home_cell(planning, 0)
-        dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
+        home, dep = _deploy(site, cfg, world, planning, hover, 0)
         route = plan_route(planning, home, dep.cells, cfg.trajectory, cfg.seed, progress=tick)
         track = route.polyline_m
-        paths, spots, sep = _flights(site, cfg, formation, track,
-                                     _spot_ok(site, world, formation, track, cfg.grid.clearance_m))
+        tracks, loiter = _flown_tracks(track, route, formation, dep)
+        paths, spots, sep = _flights(site, cfg, formation, track, tracks,
+                                     _spot_ok(site, world, tracks, cfg.grid.clearance_m))
     rtl, rtl_note = False, ""
     if template.return_mode == "rtl":
-        rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, track, route.hp_vertex, spots)
+        rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, tracks, loiter, spots)
         if rtl:
             paths, sep = rtl_paths, check_separation(rtl_paths, formation)
     verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
     check_endurance(formation, paths, template, dep.n_hps)
-    missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
-                                   uav=formation.name(u), rtl=rtl)
-                     for u, t in enumerate(tracks_for(track, formation)))
-    return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
-                     route, spots, tuple(paths), sep, missions, rtl_note)
+    missions = tuple(build_mission(site.frame, spots[u], t, loiter, template, autopilot,
+                                   uav=formation.name(u), rtl=rtl, rtl_from=max(loiter) + 1 if loiter else None)
+                     for u, t in enumerate(tracks))
+    return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, dep.radius_m, hover_alt,
+                     route, spots, tuple(paths), sep, missions, rtl_note, hover, tuple(tracks), tuple(loiter))
 
 
-def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, track: np.ndarray,
+def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tracks,
                 hp_vertex, spots: np.ndarray) -> tuple[bool, str, list[np.ndarray]]:
     """Whether every UAV may end with RTL: a straight line home at its own level, clear of everything.
 
     ArduCopter's RTL returns at the current altitude when it is above RTL_ALT, so each UAV keeps
     its own cruise level on the way home provided RTL_ALT is at most the lowest level.
     """
-    levels = track[:, 2].min() + formation.offsets_m[:, 2]
+    levels = tracks[0][:, 2].min() + formation.offsets_m[:, 2]
     if template.rtl_alt_m is not None and template.rtl_alt_m > levels.min() + 1e-6:
         raise SafetyError(f"template {template.name}: rtl_alt_m = {template.rtl_alt_m:g} m is above the lowest "
                           f"cruise level ({levels.min():g} m): RTL would climb the UAVs to one common altitude "
                           "and break their separation; lower rtl_alt_m or use return_mode = 'planned'")
-    last = max(hp_vertex) if hp_vertex else len(track) - 1
+    # after the last HP's loiter each UAV is back in its cruise slot (one vertex on)
+    last = max(hp_vertex) + 1 if hp_vertex else len(tracks[0]) - 1
     paths = []
-    for t, (e, n) in zip(tracks_for(track, formation), np.asarray(spots, dtype=float)):
+    for t, (e, n) in zip(tracks, np.asarray(spots, dtype=float)):
         end = t[last]
         if not segment_is_clear(world, end, (e, n, end[2])):
             return False, (f"RTL not used: the straight line home of {formation.name(len(paths))} is blocked; "
@@ -256,9 +327,9 @@ def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tr
     return True, "RTL after the last HP: every straight line home is clear at the UAV's own level", paths
 
 
-def _flights(site, cfg, formation, track, accept):
+def _flights(site, cfg, formation, track, tracks, accept):
     if cfg.swarm.launch_spots_m is None and cfg.swarm.launch_bearing_deg is None:
-        bearing = best_launch_bearing_deg(formation, cfg.swarm, track, accept=accept)
+        bearing = best_launch_bearing_deg(formation, cfg.swarm, track, accept=accept, tracks=tracks)
     else:
         bearing = None
     spots = launch_spots(formation, cfg.swarm, bearing_deg=bearing, head_track=track)
@@ -266,7 +337,7 @@ def _flights(site, cfg, formation, track, accept):
         raise SafetyError("launch spots: a spot stands within the clearance of an obstacle or in a no-fly zone; "
                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
     _check_a2a_at_launch(formation, spots, track)
-    paths = swarm_paths(track, formation, spots)
+    paths = swarm_paths(track, formation, spots, tracks=tracks)
     sep = check_separation(paths, formation)
     return paths, spots, sep
 

@@ -193,6 +193,35 @@ def tracks_for(head_track: np.ndarray, formation: Formation) -> list[np.ndarray]
     return [_frozen(head + o) for o in formation.offsets_m]
 
 
+def hover_tracks(head_track: np.ndarray, hp_vertex: Sequence[int], formation: Formation,
+                 hover_offsets_m: np.ndarray) -> tuple[list[np.ndarray], tuple[int, ...]]:
+    """Every UAV's track with its hover moves, and the index of each HP loiter in it (same for all).
+
+    At HP h (head track vertex ``hp_vertex[h]``) UAV u flies its cruise slot, then its service
+    station ``head + hover_offsets_m[h, u]`` (where it loiters), then its cruise slot again:
+    level moves at its own cruise level (gcs/footprint.py).  The head's station is the HP.
+    """
+    head = _as_path(head_track, "head track")
+    off = np.asarray(hover_offsets_m, dtype=float).reshape(len(hp_vertex), formation.size, 3)
+    order = np.argsort(np.asarray(hp_vertex), kind="stable")
+    tracks = []
+    for u, slot in enumerate(formation.offsets_m):
+        base = head + slot
+        pts, at = [], 0
+        for h in order:
+            v = int(hp_vertex[h])
+            pts.append(base[at:v + 1])
+            pts.append((head[v] + off[h, u])[None, :])
+            pts.append(base[v:v + 1])
+            at = v + 1
+        pts.append(base[at:])
+        tracks.append(_frozen(np.vstack(pts)))
+    loiter = [0] * len(hp_vertex)
+    for rank, h in enumerate(order):
+        loiter[h] = int(hp_vertex[h]) + 1 + 2 * rank
+    return tracks, tuple(loiter)
+
+
 def _as_path(path, what: str) -> np.ndarray:
     p = np.asarray(path, dtype=float)
     if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0 or not np.all(np.isfinite(p)):
@@ -249,15 +278,17 @@ def launch_spots(formation: Formation, swarm_cfg: SwarmConfig, *, bearing_deg: f
 
 def best_launch_bearing_deg(formation: Formation, swarm_cfg: SwarmConfig, head_track: np.ndarray,
                             candidates_deg: Sequence[float] = tuple(range(180, 540, 15)),
-                            accept: Callable[[np.ndarray], bool] | None = None) -> float:
+                            accept: Callable[[np.ndarray], bool] | None = None,
+                            tracks: Sequence[np.ndarray] | None = None) -> float:
     """Row bearing (deg from north) whose climb columns keep farthest from the lower UAVs' tracks.
 
     Score of a bearing: the least 3D distance between the column of any UAV
     and the cruise track of any UAV on a lower level (the only pairs the row
     order does not settle by itself); the first best candidate wins.
-    ``accept(spots)`` may veto rows (e.g. spots inside a building).
+    ``accept(spots)`` may veto rows (e.g. spots inside a building).  ``tracks``: each UAV's
+    own track (e.g. with its hover moves, :func:`hover_tracks`); default the shifted head track.
     """
-    tracks = tracks_for(head_track, formation)
+    tracks = tracks_for(head_track, formation) if tracks is None else list(tracks)
     up = formation.offsets_m[:, 2]
     pairs = [(i, j) for i in range(formation.size) for j in range(formation.size) if up[j] > up[i]]
     best, best_score = None, -np.inf
@@ -278,16 +309,17 @@ def best_launch_bearing_deg(formation: Formation, swarm_cfg: SwarmConfig, head_t
 
 
 def swarm_paths(head_track: np.ndarray, formation: Formation, spots: np.ndarray,
-                ground_alt_m: float = 0.0) -> list[np.ndarray]:
+                ground_alt_m: float = 0.0, tracks: Sequence[np.ndarray] | None = None) -> list[np.ndarray]:
     """Whole flight of every UAV as a (N_i, 3) polyline, head first.
 
     Launch spot on the ground → vertical climb to the first point's level →
     level transit to the slot → cruise track (head's shifted by the offset) →
     level transit back above the spot → vertical descent.  Repeated points are
-    dropped.
+    dropped.  ``tracks`` as in :func:`best_launch_bearing_deg`.
     """
     out = []
-    for track, (e, n) in zip(tracks_for(head_track, formation), np.asarray(spots, dtype=float)):
+    tracks = tracks_for(head_track, formation) if tracks is None else tracks
+    for track, (e, n) in zip(tracks, np.asarray(spots, dtype=float)):
         pts = np.vstack([[e, n, ground_alt_m], [e, n, track[0, 2]], track,
                          [e, n, track[-1, 2]], [e, n, ground_alt_m]])
         keep = np.r_[True, np.any(np.abs(np.diff(pts, axis=0)) > 1e-9, axis=1)]

@@ -20,6 +20,7 @@ from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
 from .output import atomic_directory
+from .footprint import GUARD_M, inscribed_radius_m, served_by
 from .radio import a2a_range_m
 
 MANIFEST_FORMAT = "gcs-plan/1"
@@ -37,11 +38,40 @@ def _lonlat(plan, pts) -> list[list[float]]:
     return np.column_stack(cols).tolist()
 
 
+def served(plan):
+    """Who serves each GU as flown: (visit (M,) 1-based or 0, sysid (M,) or 0, slant_m (M,)), and the
+    (H, S, 3) serving stations in visiting order."""
+    dep, hover = plan.deployment, plan.hover
+    order = list(plan.hp_order)
+    cells = None if (dep.cells < 0).any() else dep.cells[order]
+    stations = dep.model.stations(dep.hps_m[order], cells)
+    hp, st, slant = served_by(plan.site.users, stations, hover.d_jm - GUARD_M)
+    sysids = np.array(plan.formation.sysids)[list(hover.servers)]
+    return (np.where(hp >= 0, hp + 1, 0), np.where(st >= 0, sysids[np.maximum(st, 0)], 0), slant), stations
+
+
+def _coverage(plan) -> dict:
+    dep, hover, cfg = plan.deployment, plan.hover, plan.config
+    (visit, sysid, slant), stations = served(plan)
+    ups = sorted({_r(z) for z in stations[:, :, 2].ravel()})
+    gus = [{"gu": m, "served": bool(visit[m] > 0), "hp": int(visit[m]) or None, "sysid": int(sysid[m]) or None,
+            "slant_m": _r(slant[m]) if np.isfinite(slant[m]) else None} for m in range(len(visit))]
+    return {"model": "flown", "radius_m": _r(plan.radius_m), "radius_altitude_m": _r(plan.coverage_alt_m),
+            "rate": _r(dep.coverage.rate, 6), "threshold": cfg.deploy.threshold,
+            "users": int(len(plan.site.users)), "covered": int(dep.coverage.covered_count),
+            "served": int(dep.coverage.covered_count), "altitude_m": _r(plan.coverage_alt_m),
+            "station_altitudes_m": ups, "d_jm_m": _r(hover.d_jm), "guard_m": GUARD_M,
+            "radius_cap_m": cfg.radio.radius_m, "method": dep.method, "served_by": gus}
+
+
 def manifest(plan) -> dict:
     """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning)."""
     f, dep, route, cfg = plan.formation, plan.deployment, plan.route, plan.config
     hps = dep.hps_m[list(plan.hp_order)]
     hp_ll = _lonlat(plan, hps)
+    _, stations = served(plan)
+    hp_r = [_r(inscribed_radius_m(st - np.array([*hp[:2], 0.0]), plan.hover.d_jm - GUARD_M))
+            for st, hp in zip(stations, hps)]
     uavs = []
     for u, m in enumerate(plan.missions):
         e, n, up = (float(v) for v in f.offsets_m[u])
@@ -58,11 +88,9 @@ def manifest(plan) -> dict:
         "format": MANIFEST_FORMAT,
         "generator": f"gcs {__version__}",
         "home": {"lat": _r(plan.site.home_lat, 8), "lon": _r(plan.site.home_lon, 8)},
-        "coverage": {"radius_m": _r(plan.radius_m), "rate": _r(dep.coverage.rate, 6),
-                     "threshold": cfg.deploy.threshold, "users": int(len(plan.site.users)),
-                     "covered": int(dep.coverage.covered_count), "altitude_m": _r(plan.coverage_alt_m),
-                     "method": dep.method},
-        "hovering_points": [{"lat": p[1], "lon": p[0], "alt_m": p[2]} for p in hp_ll],
+        "coverage": _coverage(plan),
+        "hovering_points": [{"lat": p[1], "lon": p[0], "alt_m": p[2], "radius_m": r}
+                            for p, r in zip(hp_ll, hp_r)],
         "limits": {"alt_min_m": cfg.grid.alt_min_m, "alt_max_m": cfg.grid.alt_max_m,
                    "a2a_range_m": _r(a2a_range_m(cfg.radio)), "a2a_margin_m": f.a2a_margin_m,
                    "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m},
@@ -90,15 +118,30 @@ def plan_geojson(plan) -> dict:
                       "geometry": {"type": "LineString", "coordinates": _lonlat(plan, path)}})
         feats.append({"type": "Feature", "properties": {"kind": "launch", "sysid": f.sysids[u]},
                       "geometry": {"type": "Point", "coordinates": _lonlat(plan, plan.spots_m[u])[0]}})
+    (visit, sysid, slant), stations = served(plan)
+    d = plan.hover.d_jm - GUARD_M
     for rank, i in enumerate(plan.hp_order):
         hp = plan.deployment.hps_m[i]
-        circle = shapely.buffer(shapely.points(hp[:2]), plan.radius_m, quad_segs=16)
-        ring = np.asarray(circle.exterior.coords)
+        discs = [shapely.buffer(shapely.points(st[:2]), float(np.sqrt(d * d - st[2] ** 2)), quad_segs=16)
+                 for st in stations[rank] if np.isfinite(st).all() and st[2] < d]
+        union = shapely.union_all(discs)
+        rings = [np.asarray(g.exterior.coords) for g in getattr(union, "geoms", [union])]
         feats.append({"type": "Feature", "properties": {"kind": "hp", "visit": rank + 1, "alt_m": _r(hp[2])},
                       "geometry": {"type": "Point", "coordinates": _lonlat(plan, hp[:2])[0]}})
         feats.append({"type": "Feature", "properties": {"kind": "coverage", "visit": rank + 1,
-                                                        "radius_m": _r(plan.radius_m)},
-                      "geometry": {"type": "Polygon", "coordinates": [_lonlat(plan, ring)]}})
+                                                        "radius_m": _r(inscribed_radius_m(
+                                                            stations[rank] - np.array([*hp[:2], 0.0]), d)),
+                                                        "model": "flown: union of the tails' A2G discs"},
+                      "geometry": {"type": "MultiPolygon", "coordinates": [[_lonlat(plan, r)] for r in rings]}})
+        for s, st in zip(np.array(f.sysids)[list(plan.hover.servers)], stations[rank]):
+            feats.append({"type": "Feature", "properties": {"kind": "station", "visit": rank + 1,
+                                                            "sysid": int(s), "alt_m": _r(st[2])},
+                          "geometry": {"type": "Point", "coordinates": _lonlat(plan, st[:2])[0]}})
+    for m, xy in enumerate(plan.site.users):
+        feats.append({"type": "Feature", "properties": {"kind": "gu", "gu": m, "served": bool(visit[m] > 0),
+                                                        "hp": int(visit[m]) or None, "sysid": int(sysid[m]) or None,
+                                                        "slant_m": _r(slant[m]) if np.isfinite(slant[m]) else None},
+                      "geometry": {"type": "Point", "coordinates": _lonlat(plan, xy)[0]}})
     return {"type": "FeatureCollection", "features": feats}
 
 

@@ -63,11 +63,11 @@ def test_site_summary_of_each_example_exits_0_with_every_line(capsys, site, flag
     code, out, err = _run(capsys, "site", str(site), *flags)
     assert code == 0 and err == ""
     lines = {line.split()[0]: line for line in out.splitlines()}
-    assert {"site", "home", "area", "users", "obstacles", "no-fly", "grid", "radio"} <= set(lines)
+    assert {"site", "home", "area", "users", "obstacles", "no-fly", "grid", "radio", "coverage"} <= set(lines)
     assert lines["users"].split()[-1] == str(users)
     assert lines["obstacles"].split()[1] == str(obstacles)
     assert lines["no-fly"].split()[-1] == str(nofly)
-    assert "km²" in lines["area"] and "cubes of" in lines["grid"] and "r_s" in lines["radio"]
+    assert "km²" in lines["area"] and "cubes of" in lines["grid"] and "r_s" in lines["coverage"]
     assert "warning" not in out
 
 

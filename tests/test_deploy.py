@@ -99,9 +99,9 @@ def test_unreachable_threshold_is_a_clear_coverage_error(method):
         select_hps_free(FOUR, 300.0, None, cfg, seed=0)
     msg = str(exc.value)
     assert "no N <= 2 HPs reaches" in msg
-    assert re.search(r"the best is Υ = \d\.\d{3} \(\d+/35 GUs\) at N = [12]", msg)   # best rate and where
+    assert re.search(r"the best is Υ = \d\.\d{3} \(\d+/35 GUs within r_s = 300\.0 m\) at N = [12]", msg)   # best rate and where
     if method != "kmeans":
-        assert "Υ = 0.571 (20/35 GUs) at N = 2" in msg
+        assert "Υ = 0.571 (20/35 GUs within r_s = 300.0 m) at N = 2" in msg
     for hint in ("--radius", "--threshold", "--max-hps"):
         assert hint in msg
 
@@ -295,7 +295,7 @@ def test_exact_time_limit_is_a_clear_error(monkeypatch):
 def test_grid_without_free_cube_near_the_gus_says_so():
     grid = make_grid(np.full((50, 50), np.inf))
     for method in ("greedy", "exact"):
-        with pytest.raises(CoverageError, match="only 0 of 14 GUs lie within r_s of a free cube"):
+        with pytest.raises(CoverageError, match="only 0 of 14 GUs can be served from a free cube"):
             select_hps(RING, grid, 230.0, 150.0, DeployConfig(method=method), seed=0)
     with pytest.raises(CoverageError, match="could not be placed: .*cluster 0"):
         select_hps(RING, grid, 230.0, 150.0, DeployConfig(method="kmeans", max_hps=3), seed=0)

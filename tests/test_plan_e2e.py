@@ -384,10 +384,11 @@ def test_paths_of_any_two_uavs_keep_the_minimum_separation(written):
             assert d.min() >= DEFAULT_SEPARATION_M - TOL_M, f"uav{fi.sysid} / uav{fj.sysid}: {d.min():.3f} m"
 
 
-def test_every_tail_flies_the_heads_route_shifted_by_its_offset_through_the_same_hps(written):
+def test_every_tail_flies_the_heads_route_shifted_by_its_offset_and_hovers_within_c3_at_the_hps(written):
     head = written.flights[written.head["sysid"]]
     hps = written.manifest["hovering_points"]
     dwell = written.manifest["mission"]["dwell_s"]
+    reach = written.manifest["limits"]["a2a_range_m"] - written.manifest["limits"]["a2a_margin_m"]
 
     def track(fl):            # cruise items between the take-off and the way back above the launch spot
         body = [x for x in fl.nav if x[0] in NAV_MOVES]
@@ -400,26 +401,42 @@ def test_every_tail_flies_the_heads_route_shifted_by_its_offset_through_the_same
                             [h["alt_m"] for h in hps]])
     assert len(head_loiters) == len(hps) >= 1
     assert np.abs(head_loiters - hp_m).max() < TOL_M                        # manifest order = visiting order
+    loiter = np.array([c == M.MAV_CMD_NAV_LOITER_TIME for c, *_ in head_track])
     for u in written.manifest["uavs"]:
         fl = written.flights[u["sysid"]]
         t = track(fl)
         assert [c for c, *_ in t] == [c for c, *_ in head_track]
         off = np.array([u["offset_m"]["east"], u["offset_m"]["north"], u["offset_m"]["up"]])
         shift = np.array([x[1:4] for x in t]) - np.array([x[1:4] for x in head_track])
-        assert np.abs(shift - off).max() < 2 * TOL_M, f"uav{u['sysid']}: not the head's route + offset"
+        assert np.abs(shift[~loiter] - off).max() < 2 * TOL_M, f"uav{u['sysid']}: not the head's route + offset"
+        # at an HP: its own level, within r_ij - margin of the head (C3), the slot before and after
+        assert np.abs(shift[loiter, 2] - off[2]).max() < TOL_M
+        assert np.linalg.norm(shift[loiter], axis=1).max() <= reach + TOL_M
         assert all(p == dwell for c, *_r, p in t if c == M.MAV_CMD_NAV_LOITER_TIME)
 
 
-def test_hps_cover_the_required_share_of_ground_users(written):
+def a2g_range_m(radio: dict) -> float:
+    """d_jm of eq. (10) solved for d, from the manifest's radio parameters (our own arithmetic)."""
+    p_w = 10 ** ((radio["gu_power_dbm"] - 30) / 10)
+    noise_w = 10 ** ((radio["noise_dbm_hz"] - 30) / 10) * radio["bandwidth_hz"]
+    spectral = 2 ** (radio["rate_threshold_bps"] / radio["bandwidth_hz"]) - 1
+    return math.sqrt(p_w * 10 ** (radio["beta0_db"] / 10) / (noise_w * spectral))
+
+
+def test_tails_serve_the_required_share_of_ground_users_as_flown(written):
     cov = written.manifest["coverage"]
-    hps = written.manifest["hovering_points"]
     users = written.site.users_m
-    assert cov["users"] == len(users)
-    hp_xy = written.site.local([h["lon"] for h in hps], [h["lat"] for h in hps])
-    d = np.linalg.norm(users[:, None] - hp_xy[None], axis=2).min(axis=1)
-    lo, hi = int((d <= cov["radius_m"] - TOL_M).sum()), int((d <= cov["radius_m"] + TOL_M).sum())
-    assert lo <= cov["covered"] <= hi
-    assert cov["covered"] >= math.ceil(cov["threshold"] * len(users) - 1e-9)
+    assert cov["users"] == len(users) and cov["model"] == "flown"
+    d_jm = a2g_range_m(written.manifest["radio"])
+    tails = [u["sysid"] for u in written.manifest["uavs"] if u["role"] == "tail"]
+    st = np.array([(e, n, z) for s in tails for c, e, n, z, _p in written.flights[s].nav
+                   if c == M.MAV_CMD_NAV_LOITER_TIME])
+    slant = np.sqrt(((users[:, None] - st[None, :, :2]) ** 2).sum(axis=2) + st[None, :, 2] ** 2).min(axis=1)
+    served = int((slant <= d_jm).sum())
+    assert cov["covered"] <= served                      # the manifest never claims more than is flown
+    assert served >= math.ceil(cov["threshold"] * len(users) - 1e-9)
+    by = {g["gu"]: g["sysid"] for g in cov["served_by"] if g["served"]}
+    assert len(by) == cov["covered"] and set(by.values()) <= set(tails)
 
 
 def test_json_summary_matches_the_written_files(written):

@@ -26,20 +26,21 @@ def _plan(tmp_path, template, *extra):
 
 
 def test_clear_straight_lines_home_end_every_mission_with_rtl(tmp_path, rtl_template):
-    out, man = _plan(tmp_path, rtl_template, "--area", "examples/paper_site.geojson")
+    out, man = _plan(tmp_path, rtl_template, "--area", "examples/kawasaki_site.geojson",
+                     "--alt-min", "30", "--alt-max", "100", "--cell", "10")
     assert man["mission"]["return"] == "rtl"
     for uav in man["uavs"]:
         items = read_waypoints(out / uav["file"]).items
         assert items[-1].command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH
-        assert items[-2].command == mav.MAV_CMD_NAV_LOITER_TIME          # straight from the last HP
+        assert items[-3].command == mav.MAV_CMD_NAV_LOITER_TIME          # the last HP's hover station,
+        assert items[-2].command == mav.MAV_CMD_NAV_WAYPOINT             # back in the cruise slot, then home
         assert not any(it.command == mav.MAV_CMD_NAV_LAND for it in items)
     review = review_plan(out)
     assert review.passed, [c for c in review.checks if not c.passed]
 
 
 def test_a_blocked_line_home_falls_back_to_the_planned_return_and_says_so(tmp_path, rtl_template):
-    out, man = _plan(tmp_path, rtl_template, "--area", "examples/kawasaki_site.geojson",
-                     "--alt-min", "30", "--alt-max", "100", "--cell", "10")
+    out, man = _plan(tmp_path, rtl_template, "--area", "examples/paper_site.geojson")
     assert man["mission"]["return"] == "planned"
     assert "RTL not used" in man["mission"]["return_note"] and "blocked" in man["mission"]["return_note"]
     for uav in man["uavs"]:

@@ -200,7 +200,7 @@ def test_tail_pushed_out_of_a2a_range_fails_only_the_a2a_check(copy, data):
         pytest.fail("no clear direction to push the tail in")
     write_mission(copy, tail.sysid, items)
     r = review_plan(copy)
-    assert set(r.failed) == {"a2a_range"}
+    assert set(r.failed) == {"a2a_range", "link_budget"}    # the link is evaluated at the flown distance
     assert float(r.check("a2a_range").figure.split()[1]) > 150
 
 
@@ -274,10 +274,18 @@ def test_short_endurance_fails_only_the_endurance_check(copy):
     assert failed(copy, endurance_s=3600.0) == set()
 
 
-def test_radius_beyond_the_link_budget_fails_only_the_link_check(copy):
+def test_the_manifests_radius_is_not_trusted_coverage_comes_from_the_files(copy):
+    before = review_plan(copy).check("coverage").figure
     edit_manifest(copy, lambda m: m["coverage"].update(radius_m=700.0))
     r = review_plan(copy)
-    assert set(r.failed) == {"link_budget"}
+    assert r.passed and r.check("coverage").figure == before
+
+
+def test_a_manifest_claiming_more_coverage_than_the_files_serve_fails_coverage(copy):
+    edit_manifest(copy, lambda m: m["coverage"].update(rate=1.0))
+    r = review_plan(copy)
+    assert set(r.failed) == {"coverage"}
+    assert "the manifest claims Υ = 1.000, the files serve" in r.check("coverage").detail
 
 
 def test_tail_not_hovering_at_an_hp_fails_only_the_nav_points_check(copy, data):
@@ -347,3 +355,73 @@ def test_report_shows_every_check_and_command_names(plan_dir, tmp_path):
     assert text.count('<table class="mission">') == len(r.data.uavs)
     assert '<svg id="map"' in text and '<svg id="profile"' in text and '<canvas id="view3d"' in text
     assert build_html(r) == text                                   # same plan, same bytes
+
+
+# --- coverage as flown and the operator's floors (issue 11) -------------------------------------------
+
+def test_tails_moved_inward_to_their_cruise_slots_fail_coverage(copy, data):
+    """Loitering in the cruise slots (30 m ring) instead of the service stations leaves GUs unserved."""
+    head = data.uavs[data.head]
+    head_loiters = head.nav_m[head.loiter_mask]
+    for u in data.uavs:
+        if u.role != "tail":
+            continue
+        items = list(u.mission.items)
+        for k, seq in enumerate(cruise_seqs(u, C.MAV_CMD_NAV_LOITER_TIME)):
+            e, n, _ = u.nav_m[list(u.nav_seq).index(seq)]
+            target = head_loiters[k, :2] + u.offset_m[:2]
+            items[seq] = moved(data, items[seq], target[0] - e, target[1] - n)
+        write_mission(copy, u.sysid, items)
+    r = review_plan(copy)
+    assert "coverage" in r.failed
+    assert "GUs are farther than d_jm from every tail hover position" in r.check("coverage").detail
+    assert r.covered.sum() < data.manifest["coverage"]["covered"]
+
+
+def test_a_plan_made_at_clearance_2_fails_a_review_at_clearance_10(tmp_path):
+    out = tmp_path / "c2"          # a 10 m grid: at 20 m the rasterisation alone keeps > 10 m here
+    assert main(["plan", "--area", str(PAPER), "--out", str(out), "--quiet", "--clearance", "2",
+                 "--cell", "10"]) == 0
+    assert review_plan(out).passed                           # its own (looser) limit
+    r = review_plan(out, clearance_m=10.0)
+    assert r.failed and r.failed <= {"obstacles", "no_fly"}
+    assert all("need ≥ 10 m" in r.check(c).figure for c in r.failed)
+
+
+def test_operator_floors_override_the_manifest(plan_dir):
+    r = review_plan(plan_dir, min_separation_m=15.0, threshold=0.99, radio={"rate_threshold_bps": 9e6})
+    assert {"separation", "coverage"} <= r.failed
+    assert "need ≥ 15 m" in r.check("separation").figure and "need ≥ 0.99" in r.check("coverage").figure
+    assert "R_Th 9.00" in r.check("link_budget").figure           # GUs served only within the new d_jm
+    assert r.covered.sum() < review_plan(plan_dir).covered.sum()
+
+
+def test_a_stricter_a2a_threshold_fails_the_link_at_the_flown_distance(plan_dir):
+    r = review_plan(plan_dir, radio={"threshold_dbm": -55.0})
+    assert {"a2a_range", "link_budget"} <= r.failed
+    assert "< P_0 -55 dBm" in r.check("link_budget").figure
+
+
+def test_gcs_review_takes_the_floors_on_the_command_line(plan_dir, capsys):
+    assert main(["review", str(plan_dir), "--no-html", "--clearance", "60"]) == 1
+    out = capsys.readouterr().out
+    assert "need ≥ 60 m" in out
+    assert main(["review", str(plan_dir), "--no-html", "--radio", "nonsense=1"]) == 2
+    assert "unknown key 'radio.nonsense'" in capsys.readouterr().err
+
+
+def test_a_radius_beyond_the_link_model_is_refused_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "r800"
+    assert main(["plan", "--area", str(PAPER), "--out", str(out), "--quiet", "--radius", "800"]) == 2
+    err = capsys.readouterr().err
+    assert "--radius) = 800 m is beyond what the link model serves: r_s = " in err
+    assert not out.exists()
+
+
+def test_the_review_map_marks_each_gu_served_and_by_which_tail(plan_dir, tmp_path):
+    r = review_plan(plan_dir)
+    tails = {u.sysid for u in r.data.uavs if u.role == "tail"}
+    assert set(r.served_by[r.covered]) <= tails and not r.served_by[~r.covered].any()
+    page = build_html(r)
+    assert page.count("served by uav") == int(r.covered.sum())
+    assert page.count(": not served</title>") == int((~r.covered).sum())

@@ -47,7 +47,8 @@ def summary(plan, files: list[str], out: str, seconds: float) -> dict:
     return {
         "out": out, "hps": dep.n_hps, "coverage_rate": round(dep.coverage.rate, 4),
         "covered": int(dep.coverage.covered_count), "users": int(len(plan.site.users)),
-        "radius_m": round(plan.radius_m, 1), "route_length_m": round(route.length_m, 1),
+        "radius_m": round(plan.radius_m, 1), "radius_altitude_m": plan.coverage_alt_m,
+        "coverage_model": "flown", "route_length_m": round(route.length_m, 1),
         "route_steps": route.steps, "exact_steps": route.exact_steps, "planner": route.planner,
         "method": route.method, "flight_time_s": round(max(flight_s), 1),
         "items_per_uav": {f"uav{s}": len(m.items) for s, m in zip(plan.formation.sysids, plan.missions)},
@@ -91,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     elif not args.quiet:
         items = ", ".join(f"{k} {v}" for k, v in s["items_per_uav"].items())
         print(f"HPs            {s['hps']} (coverage {100 * s['coverage_rate']:.1f} %: {s['covered']}/{s['users']} "
-              f"GUs within r_s = {s['radius_m']:g} m)\n"
+              f"GUs served by the tails as flown; r_s = {s['radius_m']:g} m with the head at "
+              f"{s['radius_altitude_m']:g} m)\n"
               f"route          {s['route_length_m']:.0f} m, {s['route_steps']} grid steps "
               f"(exact optimum {s['exact_steps']}), {s['planner']}/{s['method']}\n"
               f"flight time    {s['flight_time_s'] / 60:.1f} min at {plan.template.cruise_speed_m_s:g} m/s "

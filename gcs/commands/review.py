@@ -18,6 +18,15 @@ def add_parser(sub) -> None:
                    help="usable flight time in seconds, reserve deducted (default: the mission template's "
                         "endurance_s less its reserve)")
     p.add_argument("--no-html", action="store_true", help="print the checks only, write no report")
+    p.add_argument("--clearance", type=float, default=None, metavar="M",
+                   help="obstacle / no-fly clearance to require, metres (overrides the manifest's limit)")
+    p.add_argument("--min-separation", dest="min_separation", type=float, default=None, metavar="M",
+                   help="least distance between two UAVs' paths to require, metres (overrides the manifest)")
+    p.add_argument("--threshold", type=float, default=None, metavar="F",
+                   help="coverage rate Υ_Th to require, 0-1 (overrides the manifest)")
+    p.add_argument("--radio", action="append", default=[], metavar="KEY=VALUE",
+                   help="radio parameter of [radio] (e.g. threshold_dbm=-55, rate_threshold_bps=8e6), "
+                        "over the manifest's; repeat for several")
     p.set_defaults(func=run)
 
 
@@ -35,8 +44,11 @@ def format_table(review) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..review import review_plan, write_report
+    from ..review.coverage import parse_radio
 
-    review = review_plan(args.dir, endurance_s=args.endurance_s)
+    review = review_plan(args.dir, endurance_s=args.endurance_s, clearance_m=args.clearance,
+                         min_separation_m=args.min_separation, threshold=args.threshold,
+                         radio=parse_radio(args.radio))
     print(format_table(review))
     if not args.no_html:
         path = write_report(review, args.out)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 
 from ._common import add_config_flags, config_from_args
@@ -20,13 +21,21 @@ def add_parser(sub) -> None:
 
 def site_summary(site, cfg) -> dict:
     """The figures ``gcs site`` prints, as a dict (units in the keys)."""
+    from ..errors import ConfigError
     from ..grid import estimate_grid_bytes, grid_dimensions
+    from ..plan import swarm_coverage
     from ..radio import link_budget
 
     tallest = max(site.obstacles, key=lambda o: o.height_m, default=None)
     nx, ny, nz = grid_dimensions(site, cfg.grid)
     alt = min(max(cfg.radio.altitude_m, cfg.grid.alt_min_m), cfg.grid.alt_max_m)  # h inside the band
-    budget = link_budget(cfg.radio, alt)
+    budget = link_budget(dataclasses.replace(cfg.radio, radius_m=None), alt)
+    warnings = list(site.warnings)
+    try:
+        cov = swarm_coverage(cfg)
+    except ConfigError as exc:
+        warnings.append(f"gcs plan will refuse this: {exc}")
+        cov = swarm_coverage(dataclasses.replace(cfg, radio=dataclasses.replace(cfg.radio, radius_m=None)))
     return {
         "site": site.source,
         "home": {"lat": site.home_lat, "lon": site.home_lon},
@@ -40,9 +49,12 @@ def site_summary(site, cfg) -> dict:
                  "alt_min_m": cfg.grid.alt_min_m, "alt_max_m": cfg.grid.alt_max_m,
                  "memory_mib": round(estimate_grid_bytes(nx, ny, nz) / 2**20, 3)},
         "radio": {"altitude_m": budget.altitude_m, "a2a_range_m": round(budget.a2a_range_m, 3),
-                  "tail_radius_m": round(budget.tail_radius_m, 3),
-                  "swarm_radius_m": round(budget.swarm_radius_m, 3), "radius_overridden": budget.overridden},
-        "warnings": list(site.warnings),
+                  "a2g_range_m": round(budget.a2g_max_distance_m, 3), "tail_radius_m": round(budget.tail_radius_m, 3),
+                  "paper_radius_m": round(budget.swarm_radius_m, 3),
+                  "swarm_radius_m": round(cov.radius_m, 3), "model_radius_m": round(cov.model_radius_m, 3),
+                  "hover_altitude_m": cov.head_alt_m, "station_altitudes_m": list(cov.station_alts_m),
+                  "station_reach_m": round(cov.reach_m, 3), "radius_overridden": cov.capped},
+        "warnings": warnings,
     }
 
 
@@ -69,8 +81,12 @@ def run(args: argparse.Namespace) -> int:
         f"no-fly zones  {s['nofly_zones']}",
         f"grid          {g['shape'][0]} × {g['shape'][1]} × {g['shape'][2]} cubes of {g['cell_m']:g} m, "
         f"band {g['alt_min_m']:g}–{g['alt_max_m']:g} m, {g['memory_mib']:.1f} MiB",
-        f"radio at h={r['altitude_m']:g} m  r_ij {r['a2a_range_m']:.1f} m, r_j {r['tail_radius_m']:.1f} m, "
-        f"r_s {r['swarm_radius_m']:.1f} m" + (" (--radius)" if r["radius_overridden"] else ""),
+        f"radio at h={r['altitude_m']:g} m  r_ij {r['a2a_range_m']:.1f} m, d_jm {r['a2g_range_m']:.1f} m, "
+        f"r_j {r['tail_radius_m']:.1f} m (paper's r_j + r_ij = {r['paper_radius_m']:.1f} m)",
+        f"coverage      r_s {r['swarm_radius_m']:.1f} m as flown" + (" (--radius)" if r["radius_overridden"] else "")
+        + f": head hovering at {r['hover_altitude_m']:g} m, tails at "
+        f"{min(r['station_altitudes_m']):g}–{max(r['station_altitudes_m']):g} m within "
+        f"{r['station_reach_m']:.1f} m of it",
     ]
     print("\n".join(lines))
     return 0

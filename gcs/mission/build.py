@@ -2,9 +2,11 @@
 
 What a mission flies: take off vertically at the UAV's own launch spot to its
 cruise level, set the cruise speed, join its formation slot, follow the head's
-route shifted by its offset (``NAV_WAYPOINT``), hover ``dwell_s`` at every HP
-(``NAV_LOITER_TIME``), fly the planned path back above its launch spot and
-land there (``NAV_LAND``).  Every nav item is in MAV_FRAME_GLOBAL_RELATIVE_ALT.
+route shifted by its offset (``NAV_WAYPOINT``); at every HP fly from the slot to
+its service station (gcs/footprint.py), hover there ``dwell_s``
+(``NAV_LOITER_TIME``) and fly back to the slot (``NAV_WAYPOINT``s; the head's
+station is the HP); fly the planned path back above its launch spot and land
+there (``NAV_LAND``).  Every nav item is in MAV_FRAME_GLOBAL_RELATIVE_ALT.
 """
 
 from __future__ import annotations
@@ -27,12 +29,13 @@ def _nav(frame: LocalFrame, command: int, e: float, n: float, alt_m: float, *par
 
 
 def build_mission(frame: LocalFrame, spot_m, track_m: np.ndarray, hp_vertices, template: MissionTemplate,
-                  autopilot: str, *, uav: str = "uav", rtl: bool = False) -> Mission:
+                  autopilot: str, *, uav: str = "uav", rtl: bool = False, rtl_from: int | None = None) -> Mission:
     """Items of one UAV: ``spot_m`` (east, north) launch spot, ``track_m`` (T, 3) its cruise track.
 
     ``hp_vertices`` are the indices in ``track_m`` of the HPs (loiter there).
     With ``rtl`` the mission ends with ``NAV_RETURN_TO_LAUNCH`` right after the
-    last HP (the caller has checked that the straight line home is clear);
+    last HP (the caller has checked that the straight line home is clear), or after track
+    vertex ``rtl_from`` when given (e.g. back in the cruise slot after the last hover move);
     otherwise it flies the planned return and lands with ``NAV_LAND``.
     Raises SafetyError when the mission exceeds the autopilot's item limit.
     """
@@ -47,7 +50,7 @@ def build_mission(frame: LocalFrame, spot_m, track_m: np.ndarray, hp_vertices, t
                           template.acceptance_radius_m))
     items.append(MissionItem.cmd(mavlink2.MAV_CMD_DO_CHANGE_SPEED, SPEED_TYPE[template.speed_type],
                                  template.cruise_speed_m_s, -1.0, 0.0))
-    last = max(hp) if (rtl and hp) else len(track) - 1
+    last = (max(hp) if rtl_from is None else int(rtl_from)) if (rtl and hp) else len(track) - 1
     for v, (e, n, u) in enumerate(track[:last + 1]):
         if v in hp:
             items.append(_nav(frame, mavlink2.MAV_CMD_NAV_LOITER_TIME, e, n, u, template.dwell_s))

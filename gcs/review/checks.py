@@ -12,15 +12,19 @@ and altitudes to float32.
                    from every obstacle prism (3D distance)
 ``no_fly``         no segment comes closer than clearance_m (horizontally, any altitude) to a no-fly zone
 ``altitude_band``  every cruise item inside [alt_min_m, alt_max_m]
-``a2a_range``      C3: the i-th nav point of every tail within a2a_range_m of the head's i-th
+``a2a_range``      C3: the i-th nav point of every tail within r_ij (radio model) of the head's i-th
 ``separation``     the whole paths of any two UAVs ≥ min_separation_m apart (exact segment distance)
-``coverage``       C5: Υ of the manifest's HPs over the site's GUs ≥ Υ_Th; the head hovers at every HP
-``link_budget``    eq. (7): P_r at a2a_range_m ≥ P_0; eq. (11): A2G rate at r_s from the highest HP ≥ R_Th
+``coverage``       C5: Υ of the site's GUs served as flown (slant ≤ d_jm from a tail's loiter) ≥ Υ_Th
+``link_budget``    eq. (7) at the flown head–tail distances; eq. (11) at every served GU's slant distance
 ``mission_items``  items per mission ≤ the autopilot's limit
 ``endurance``      flight distance / cruise speed + dwell ≤ the usable endurance
 ``way_home``       last item NAV_LAND at the launch spot after a planned return leg
 ``nav_points``     the same number of nav points, and the same HP loiters, for every UAV
 =================  ==================================================================================
+
+The coverage, A2A and link checks live in :mod:`gcs.review.coverage`.  Operator
+floors (``gcs review --clearance --min-separation --threshold --radio``) replace the
+manifest's limits before any check runs (:func:`~gcs.review.coverage.with_floors`).
 """
 
 from __future__ import annotations
@@ -33,12 +37,11 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from ..config import RadioConfig
 from ..errors import ConfigError, SafetyError
 from ..mission.items import command_name
 from ..mission.templates import load_template
-from ..radio import a2a_range_m, a2g_rate_bps, received_power_dbm
 from ..swarm import min_path_separation_m
+from .coverage import check_a2a, check_coverage, check_link_budget, radio_config, served_users, with_floors
 from .geometry import obstacle_clearance
 from .load import LAND_COMMANDS, C, PlanData, path_length_m, read_plan_dir
 
@@ -61,9 +64,10 @@ class Review:
 
     checks: tuple[CheckResult, ...]
     data: PlanData
-    covered: np.ndarray               # (M,) bool: GU within r_s of a manifest HP
+    covered: np.ndarray               # (M,) bool: GU served as flown (slant ≤ d_jm from a tail's loiter)
     clearance_m: tuple[float, ...]    # least 3D obstacle clearance per UAV (inf: no obstacle)
     endurance_s: float | None         # usable flight time the endurance check used
+    served_by: np.ndarray | None = None   # (M,) sysid of the UAV serving each GU (0: none)
 
     @property
     def passed(self) -> bool:
@@ -159,28 +163,6 @@ def check_altitude(d: PlanData) -> CheckResult:
     return CheckResult("altitude_band", not bad, fig, "; ".join(bad[:5]) + (" …" if len(bad) > 5 else ""))
 
 
-def check_a2a(d: PlanData) -> CheckResult:
-    """C3 (eq. 7-8): the i-th nav point of each tail within a2a_range_m (3D) of the head's i-th."""
-    r = d.limit("a2a_range_m")
-    head = d.uavs[d.head]
-    worst = (0.0, None, -1)
-    for u in d.uavs:
-        if u is head:
-            continue
-        n = min(len(u.nav_m), len(head.nav_m))
-        dist = np.linalg.norm(u.nav_m[:n] - head.nav_m[:n], axis=1)
-        if n and dist.max() > worst[0]:
-            k = int(np.argmax(dist))
-            worst = (float(dist[k]), u, k)
-    dist, u, k = worst
-    if u is None:
-        return CheckResult("a2a_range", True, "no tails", "")
-    ok = dist <= r + TOL_M
-    detail = (f"largest head–tail distance: {u.name} at nav point {k} (item {u.nav_seq[k]}, "
-              f"{command_name(u.nav_cmd[k])}) {_where(u.nav_m[k])}")
-    return CheckResult("a2a_range", ok, f"max {dist:.1f} m, limit r_ij = {r:.1f} m", detail)
-
-
 def check_separation(d: PlanData) -> CheckResult:
     """Least distance between the whole paths of any two UAVs ≥ min_separation_m (exact segment–segment)."""
     need = d.limit("min_separation_m")
@@ -191,74 +173,6 @@ def check_separation(d: PlanData) -> CheckResult:
     ok = sep.distance_m >= need - TOL_M
     return CheckResult("separation", ok, f"min {sep.distance_m:.1f} m, need ≥ {need:g} m",
                        f"closest: {a.name} at {_where(sep.where[0])} and {b.name} at {_where(sep.where[1])}")
-
-
-def covered_users(d: PlanData) -> np.ndarray:
-    """(M,) bool: GU within the manifest's r_s (horizontally) of at least one manifest HP (eq. 3)."""
-    users, hps = d.site.users, d.hps_m
-    if len(hps) == 0:
-        return np.zeros(len(users), dtype=bool)
-    r = float(d.manifest["coverage"]["radius_m"])
-    d2 = ((users[:, None, :] - hps[None, :, :2]) ** 2).sum(axis=2)
-    return (d2 <= (r + 1e-6) ** 2).any(axis=1)
-
-
-def check_coverage(d: PlanData, covered: np.ndarray) -> CheckResult:
-    """C5: Υ = covered GUs / GUs ≥ Υ_Th, recomputed; and the head loiters at every manifest HP in order."""
-    th = float(d.manifest["coverage"]["threshold"])
-    m = len(covered)
-    rate = float(covered.mean()) if m else 1.0
-    head = d.uavs[d.head]
-    loiters = head.nav_m[head.loiter_mask]
-    notes = []
-    if len(loiters) != len(d.hps_m):
-        notes.append(f"the head loiters {len(loiters)} times for {len(d.hps_m)} HPs")
-    else:
-        off = np.linalg.norm(loiters[:, :2] - d.hps_m[:, :2], axis=1)
-        notes += [f"the head's loiter {k + 1} is {off[k]:.1f} m from HP {k + 1}" for k in np.flatnonzero(off > 1.0)]
-    hovers_at_hps = not notes
-    claimed = d.manifest["coverage"].get("rate")
-    if isinstance(claimed, (int, float)) and abs(claimed - rate) > 1e-6:
-        notes.append(f"the manifest claims Υ = {claimed:.3f}")
-    ok = rate >= th - 1e-12 and hovers_at_hps
-    fig = f"Υ = {rate:.3f} ({int(covered.sum())}/{m} GUs), need ≥ {th:g}"
-    return CheckResult("coverage", ok, fig, "; ".join(notes) or
-                       f"{len(d.hps_m)} HPs, r_s = {float(d.manifest['coverage']['radius_m']):.1f} m")
-
-
-def radio_config(d: PlanData) -> RadioConfig:
-    """The manifest's ``radio`` section over the default :class:`RadioConfig` (the paper's values)."""
-    extra = d.manifest.get("radio")
-    if not isinstance(extra, dict):
-        return RadioConfig()
-    names = {f.name for f in dataclasses.fields(RadioConfig)}
-    return dataclasses.replace(RadioConfig(), **{k: v for k, v in extra.items() if k in names})
-
-
-def check_link_budget(d: PlanData) -> CheckResult:
-    """Eq. (7): P_r,H at a2a_range_m ≥ P_0; eq. (11): A2G rate of a GU at r_s from the highest HP ≥ R_Th.
-
-    The GU at the coverage radius r_s = r_j + r_ij is r_j = r_s − r_ij from the
-    nearest tail on the ground; the slant distance is sqrt(r_j² + h²) with h the
-    highest loiter altitude flown (else the manifest's coverage altitude).
-    """
-    radio = radio_config(d)
-    r_ij = d.limit("a2a_range_m")
-    offs = np.array([np.linalg.norm(u.offset_m) for u in d.uavs])
-    p_r = float(received_power_dbm(max(r_ij, offs.max()), radio))
-    ok_a2a = p_r >= radio.threshold_dbm - 1e-3
-    hover = np.concatenate([u.nav_m[u.loiter_mask, 2] for u in d.uavs])
-    h = float(hover.max()) if hover.size else float(d.manifest["coverage"].get("altitude_m", 0.0))
-    r_s = float(d.manifest["coverage"]["radius_m"])
-    r_j = max(r_s - r_ij, 0.0)
-    slant = math.hypot(r_j, h)
-    rate = float(a2g_rate_bps(slant, radio))
-    ok_a2g = rate >= radio.rate_threshold_bps * (1.0 - 1e-5)
-    fig = (f"P_r {p_r:.1f} dBm ≥ {radio.threshold_dbm:g}; R {rate / 1e6:.2f} ≥ "
-           f"{radio.rate_threshold_bps / 1e6:.2f} Mbit/s")
-    detail = (f"A2A at {max(r_ij, offs.max()):.1f} m (model r_ij = {a2a_range_m(radio):.1f} m); A2G slant "
-              f"{slant:.1f} m = sqrt(r_j {r_j:.1f}² + h {h:.1f}²) for r_s = {r_s:.1f} m")
-    return CheckResult("link_budget", ok_a2a and ok_a2g, fig, detail)
 
 
 def check_items(d: PlanData) -> CheckResult:
@@ -368,26 +282,28 @@ def check_nav_points(d: PlanData) -> CheckResult:
     return CheckResult("nav_points", not bad, fig, "; ".join(bad[:5]))
 
 
-def run_checks(d: PlanData, *, endurance_s: float | None = None) -> Review:
-    """Every check on a :class:`PlanData` already read (pure)."""
+def run_checks(d: PlanData, *, endurance_s: float | None = None, **floors) -> Review:
+    """Every check on a :class:`PlanData` already read (pure); ``floors``: see :func:`review_plan`."""
     if endurance_s is not None and not (math.isfinite(endurance_s) and endurance_s > 0):
         raise ConfigError(f"--endurance-s {endurance_s!r}: give a positive number of seconds")
+    d = with_floors(d, **floors)
     clearance = obstacle_clearance(d)
-    covered = covered_users(d)
+    served = served_users(d)
     endurance, used = check_endurance(d, endurance_s)
     checks = (check_files(d), check_obstacles(d, clearance), check_no_fly(d), check_altitude(d), check_a2a(d),
-              check_separation(d), check_coverage(d, covered), check_link_budget(d), check_items(d),
+              check_separation(d), check_coverage(d, served), check_link_budget(d, served), check_items(d),
               endurance, check_way_home(d), check_nav_points(d))
-    return Review(checks, d, covered, tuple(c[0] for c in clearance), used)
+    return Review(checks, d, served.served, tuple(c[0] for c in clearance), used, served.sysid)
 
 
-def review_plan(directory: str | Path, *, endurance_s: float | None = None) -> Review:
+def review_plan(directory: str | Path, *, endurance_s: float | None = None, **floors) -> Review:
     """Read the plan directory ``gcs plan`` wrote and run every check (MissionFormatError if malformed).
 
     ``endurance_s`` is the usable flight time (s, reserve already deducted);
-    default: the mission template's ``usable_endurance_s``.
+    default: the mission template's ``usable_endurance_s``.  Operator floors override the
+    manifest: ``clearance_m``, ``min_separation_m``, ``threshold`` (Υ_Th), ``radio`` ({key: value}).
     """
-    return run_checks(read_plan_dir(directory), endurance_s=endurance_s)
+    return run_checks(read_plan_dir(directory), endurance_s=endurance_s, **floors)
 
 
 def refuse_if_failed(directory: str | Path, *, endurance_s: float | None = None) -> Review:
@@ -400,5 +316,4 @@ def refuse_if_failed(directory: str | Path, *, endurance_s: float | None = None)
     return r
 
 
-__all__ = ["CheckResult", "Review", "review_plan", "refuse_if_failed", "run_checks", "covered_users",
-           "radio_config", "TOL_M"]
+__all__ = ["CheckResult", "Review", "review_plan", "refuse_if_failed", "run_checks", "radio_config", "TOL_M"]

@@ -72,8 +72,8 @@ def _legend(review) -> str:
     items = ['<span><span class="sw" style="background:#eef5e9;border-color:#5b8c3a"></span>area</span>',
              f"<span>{ramp}</span>",
              f'<span><span class="sw" style="background:{NOFLY};opacity:.45"></span>no-fly zone</span>',
-             f'<span><span class="sw" style="background:{COVERED};border-radius:7px"></span>GU covered</span>',
-             f'<span><b style="color:{UNCOVERED}">✕</b> GU uncovered</span>',
+             f'<span><span class="sw" style="background:{COVERED};border-radius:7px"></span>GU served (hover: which tail)</span>',
+             f'<span><b style="color:{UNCOVERED}">✕</b> GU not served</span>',
              '<span>◯ HP (number = visiting order), dashed circle: r_s</span>',
              '<span><b style="color:#b8860b">★</b> home</span><span>▲ launch spot</span>']
     items += [f'<span><span class="sw" style="background:{colour(i)}"></span>{_e(u.name)}</span>'
@@ -111,8 +111,9 @@ def build_html(review) -> str:
                f'<span class="badge fail">FAIL</span> <span>{len(review.failed)} of {len(review.checks)} checks '
                f'failed: {_e(", ".join(c.name for c in review.checks if not c.passed))}</span>')
     cov = m["coverage"]
+    at = f" with the head at {cov['radius_altitude_m']:g} m" if "radius_altitude_m" in cov else ""
     meta = (f'{_e(d.site.area_name or Path(d.site.source).name)} · home {m["home"]["lat"]:.6f}, '
-            f'{m["home"]["lon"]:.6f} · {len(d.uavs)} UAVs, {len(d.hps_m)} HPs · r_s {cov["radius_m"]:.0f} m · '
+            f'{m["home"]["lon"]:.6f} · {len(d.uavs)} UAVs, {len(d.hps_m)} HPs · plan\'s r_s {cov["radius_m"]:.1f} m{at} · '
             f'template {_e(m["mission"].get("template", "?"))} ({_e(m["mission"].get("autopilot", "?"))}) · '
             f'{_e(m.get("generator", ""))}')
     return f"""<!DOCTYPE html>

@@ -67,15 +67,23 @@ def _bounds(review) -> tuple[float, float, float, float]:
     for u in d.uavs:
         xs += [u.path_m[:, 0].min(), u.path_m[:, 0].max()]
         ys += [u.path_m[:, 1].min(), u.path_m[:, 1].max()]
-    r = float(d.manifest["coverage"]["radius_m"])
-    if len(d.hps_m):
-        xs += [d.hps_m[:, 0].min() - r, d.hps_m[:, 0].max() + r]
-        ys += [d.hps_m[:, 1].min() - r, d.hps_m[:, 1].max() + r]
+    st, r, _ = _discs(review)
+    if len(st):
+        xs += [float((st[:, 0] - r).min()), float((st[:, 0] + r).max())]
+        ys += [float((st[:, 1] - r).min()), float((st[:, 1] + r).max())]
     xs += [0.0]
     ys += [0.0]
     x0, x1, y0, y1 = min(xs), max(xs), min(ys), max(ys)
     pad = 0.03 * max(x1 - x0, y1 - y0, 1.0)
     return x0 - pad, y0 - pad, x1 + pad, y1 + pad
+
+
+def _discs(review):
+    """The serving UAVs' hover positions (Q, 3) and their ground radii sqrt(d_jm² − h²) (Q,), from the files."""
+    from .coverage import served_users
+    s = served_users(review.data)
+    h = s.stations[:, 2] if len(s.stations) else np.zeros(0)
+    return s.stations, np.sqrt(np.maximum(s.d_jm ** 2 - h ** 2, 0.0)), s.station_sysid
 
 
 def _scale_bar(x0: float, y1: float, span: float, unit: float) -> str:
@@ -120,20 +128,22 @@ def map_svg(review, width_px: int = 820) -> str:
                    f'stroke-width="1.5" stroke-dasharray="6 3" fill-rule="evenodd" '
                    f'vector-effect="non-scaling-stroke"><title>no-fly zone {z.index}</title></path>')
     out.append('</g><g class="coverage">')
-    r_s = float(d.manifest["coverage"]["radius_m"])
-    for k, p in enumerate(d.hps_m):
-        out.append(f'<circle cx="{_f(p[0])}" cy="{_f(-p[1])}" r="{_f(r_s)}" fill="#1f77b4" fill-opacity="0.05" '
-                   f'stroke="#1f4e79" stroke-width="1" stroke-dasharray="4 3" vector-effect="non-scaling-stroke">'
-                   f'<title>HP {k + 1}: r_s = {r_s:.0f} m</title></circle>')
+    for p, rj, sysid in zip(*_discs(review)):
+        out.append(f'<circle cx="{_f(p[0])}" cy="{_f(-p[1])}" r="{_f(rj)}" fill="#1f77b4" fill-opacity="0.03" '
+                   f'stroke="#1f4e79" stroke-width="0.6" stroke-dasharray="4 3" vector-effect="non-scaling-stroke">'
+                   f'<title>uav{sysid} hovering at {p[2]:.0f} m serves {rj:.0f} m around it (d_jm slant)</title>'
+                   '</circle>')
     out.append('</g><g class="users">')
-    for (x, y), ok in zip(d.site.users, review.covered):
+    by = review.served_by if review.served_by is not None else np.zeros(len(d.site.users), dtype=int)
+    for m, ((x, y), ok, sysid) in enumerate(zip(d.site.users, review.covered, by)):
         if ok:
-            out.append(f'<circle cx="{_f(x)}" cy="{_f(-y)}" r="{_f(unit * 1.3)}" fill="{COVERED}"/>')
+            out.append(f'<circle cx="{_f(x)}" cy="{_f(-y)}" r="{_f(unit * 1.3)}" fill="{COVERED}">'
+                       f'<title>GU {m}: served by uav{int(sysid)}</title></circle>')
         else:
             a = unit * 1.6
             out.append(f'<path d="M{_f(x - a)},{_f(-y - a)} l{_f(2 * a)},{_f(2 * a)} m0,{_f(-2 * a)} '
                        f'l{_f(-2 * a)},{_f(2 * a)}" stroke="{UNCOVERED}" stroke-width="2.5" '
-                       'vector-effect="non-scaling-stroke"><title>uncovered GU</title></path>')
+                       f'vector-effect="non-scaling-stroke"><title>GU {m}: not served</title></path>')
     out.append('</g><g class="tracks">')
     for i, u in enumerate(d.uavs):
         pts = " ".join(f"{_f(x)},{_f(-y)}" for x, y in u.path_m[:, :2])

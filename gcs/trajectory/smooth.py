@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import SafetyError
 from ..grid import Grid
 
-__all__ = ["segment_is_clear", "smooth_path", "polyline_length_m", "cell_centres"]
+__all__ = ["segment_is_clear", "segment_cells", "smooth_path", "polyline_length_m", "cell_centres"]
 
 _EPS_CELL = 1e-9     # a ground-track point this close (in cells) to a grid line lies on it
 
@@ -67,18 +67,18 @@ def _closed_cells(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0) -> bool:
-    """True iff the straight segment p → q (local metres) keeps the clearance (module rule).
+def segment_cells(grid: Grid, p, q):
+    """The cells the rule of :func:`segment_is_clear` tests for the segment p → q, and the altitude there.
 
-    Exact against ``grid.top_m``: the segment's ground track is walked through every cell
-    it meets (closed supercover) and its lowest altitude over each must exceed
-    ``top_m + margin_m``; it must also stay within the band ``[z_m[0], z_m[-1]]``.
+    Returns ``(ii, jj, z)``: (T, 4) integer cell indices (possibly outside the grid) around each
+    of the T evaluation points (ends and grid-line crossings) and their (T,) altitudes; ``None``
+    when the segment leaves the band ``[z_m[0], z_m[-1]]``.
     """
     p = np.asarray(p, dtype=float).reshape(3)
     q = np.asarray(q, dtype=float).reshape(3)
     tol = 1e-9 * max(1.0, abs(float(grid.z_m[-1])))
     if min(p[2], q[2]) < grid.z_m[0] - tol or max(p[2], q[2]) > grid.z_m[-1] + tol:
-        return False
+        return None
     origin = np.array([grid.x0, grid.y0])
     u0 = (p[:2] - origin) / grid.cell_m
     d = (q[:2] - origin) / grid.cell_m - u0
@@ -95,6 +95,20 @@ def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0) -> bool:
     jlo, jhi = _closed_cells(xy[:, 1])
     ii = np.stack([ilo, ilo, ihi, ihi], axis=1)
     jj = np.stack([jlo, jhi, jlo, jhi], axis=1)
+    return ii, jj, z
+
+
+def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0) -> bool:
+    """True iff the straight segment p → q (local metres) keeps the clearance (module rule).
+
+    Exact against ``grid.top_m``: the segment's ground track is walked through every cell
+    it meets (closed supercover) and its lowest altitude over each must exceed
+    ``top_m + margin_m``; it must also stay within the band ``[z_m[0], z_m[-1]]``.
+    """
+    cells = segment_cells(grid, p, q)
+    if cells is None:
+        return False
+    ii, jj, z = cells
     nx, ny = grid.top_m.shape
     if ii.min() < 0 or jj.min() < 0 or ii.max() >= nx or jj.max() >= ny:
         return False
