@@ -24,7 +24,7 @@ def site_summary(site, cfg) -> dict:
     """The figures ``gcs site`` prints, as a dict (units in the keys)."""
     from ..errors import ConfigError
     from ..grid import estimate_grid_bytes, grid_dimensions
-    from ..plan import swarm_coverage
+    from ..hover import swarm_coverage
     from ..radio import link_budget
 
     tallest = max(site.obstacles, key=lambda o: o.height_m, default=None)

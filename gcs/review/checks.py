@@ -296,23 +296,28 @@ def run_checks(d: PlanData, *, endurance_s: float | None = None, **floors) -> Re
     return Review(checks, d, served.served, tuple(c[0] for c in clearance), used, served.sysid)
 
 
-def review_plan(directory: str | Path, *, endurance_s: float | None = None, **floors) -> Review:
+def review_plan(directory: str | Path, *, endurance_s: float | None = None, sortie: int | None = None,
+                **floors) -> Review:
     """Read the plan directory ``gcs plan`` wrote and run every check (MissionFormatError if malformed).
 
     ``endurance_s`` is the usable flight time (s, reserve already deducted);
-    default: the mission template's ``usable_endurance_s``.  Operator floors override the
+    default: the mission template's ``usable_endurance_s``.  ``sortie`` (1-based)
+    picks one sortie of a plan split into several.  Operator floors override the
     manifest: ``clearance_m``, ``min_separation_m``, ``threshold`` (Υ_Th), ``radio`` ({key: value}).
     """
-    return run_checks(read_plan_dir(directory), endurance_s=endurance_s, **floors)
+    return run_checks(read_plan_dir(directory, sortie), endurance_s=endurance_s, **floors)
 
 
-def refuse_if_failed(directory: str | Path, *, endurance_s: float | None = None) -> Review:
+def refuse_if_failed(directory: str | Path, *, endurance_s: float | None = None,
+                     sortie: int | None = None) -> Review:
     """Review ``directory``; raise :class:`~gcs.errors.SafetyError` naming the failed checks (for ``gcs upload``)."""
-    r = review_plan(directory, endurance_s=endurance_s)
+    r = review_plan(directory, endurance_s=endurance_s, sortie=sortie)
     if not r.passed:
         names = ", ".join(sorted(r.failed))
-        raise SafetyError(f"{directory}: the plan fails its review ({names}); run `gcs review {directory}` "
-                          "for the figures, fix the plan, or pass --force to upload anyway")
+        which = f" --sortie {sortie}" if sortie is not None else ""
+        raise SafetyError(f"{directory}: the plan{f' (sortie {sortie})' if sortie else ''} fails its review "
+                          f"({names}); run `gcs review {directory}{which}` for the figures, fix the plan, or pass "
+                          "--force to upload anyway")
     return r
 
 

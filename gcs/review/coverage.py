@@ -85,12 +85,23 @@ def servers(d: PlanData):
     return tails or [d.uavs[d.head]]
 
 
+def _all_servers(d: PlanData):
+    """The serving UAVs' flights of every sortie: coverage is the plan's, whichever sortie is reviewed."""
+    if d.sortie is None:
+        return servers(d)
+    from .load import read_plan_dir
+    out = []
+    for k in range(1, d.sortie[1] + 1):
+        out += servers(d if k == d.sortie[0] else read_plan_dir(d.directory, k))
+    return out
+
+
 def served_users(d: PlanData) -> Served:
     """Every GU's nearest serving hover position and whether the A2G rate there reaches R_Th."""
     radio = radio_config(d)
     d_jm = a2g_max_distance_m(radio)
     pts, ids = [], []
-    for u in servers(d):
+    for u in _all_servers(d):
         loit = u.nav_m[u.loiter_mask]
         pts.append(loit)
         ids += [u.sysid] * len(loit)
@@ -128,6 +139,9 @@ def check_coverage(d: PlanData, s: Served):
     if overclaims:
         notes.append(f"the manifest claims Υ = {claimed:.3f}, the files serve {rate:.3f}")
     ok = rate >= th - 1e-12 and hovers_at_hps and not overclaims
+    if d.sortie:
+        notes.append(f"the plan's {len(d.plan_hps_m)} HPs over its {d.sortie[1]} sorties; this sortie "
+                     f"{d.sortie[0]} hovers at {len(d.hps_m)}")
     who = "tail" if any(u.role == "tail" for u in d.uavs) else "head"
     fig = f"Υ = {rate:.3f} ({count}/{m} GUs within d_jm = {s.d_jm:.1f} m of a {who}'s hover position), need ≥ {th:g}"
     if rate < th - 1e-12:
