@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import shapely
+from shapely.geometry import mapping
 
 from . import __version__
 from .mission.items import mavlink2
@@ -126,6 +127,7 @@ def manifest(plan) -> dict:
                     ("rtl" if all(_return(s) == "rtl" for s in plan.sorties) else "planned"),
                     "return_note": first.return_note if not multi else ""},
         "radio": dataclasses.asdict(cfg.radio),
+        "boundary": boundary(plan),
         "seed": cfg.seed,
         "uavs": uavs,
     }
@@ -170,6 +172,24 @@ def _sortie_section(plan, k: int) -> dict:
 
 
 # ---------------------------------------------------------------------------
+
+
+def boundary(plan) -> dict:
+    """The flight boundary (``--boundary``) as a GeoJSON geometry in lon/lat (null with ``none``): the
+    autopilot's geofence follows it."""
+    mode = plan.config.site.boundary
+    geom = None
+    if plan.boundary_m is not None:
+        geom = mapping(shapely.orient_polygons(plan.site.frame.geometry_to_geodetic(plan.boundary_m)))
+        geom = json.loads(json.dumps(geom))                 # tuples → lists
+        geom["coordinates"] = _round_coords(geom["coordinates"])
+    return {"mode": mode if isinstance(mode, str) else float(mode), "polygon": geom}
+
+
+def _round_coords(c):
+    if isinstance(c[0], (int, float)):
+        return [round(float(v), 8) for v in c]
+    return [_round_coords(v) for v in c]
 
 
 def plan_geojson(plan) -> dict:
