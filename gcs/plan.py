@@ -149,8 +149,10 @@ def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
     gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
     zone, fence = limits
     r = formation_radius_m(formation)
-    # the head keeps the formation radius inside the boundary, so every tail stays inside it
-    inside = None if fence is None else (shapely.buffer(fence, -r, quad_segs=16) if r > 0 else fence)
+    # the head keeps the formation radius inside the boundary, so every tail stays inside it; plus half
+    # a cube diagonal, as for the obstacles (planning_site): the tail's cells are not the head's
+    shrink = r + (cfg.grid.cell_m * math.sqrt(2.0) / 2.0 if r > 0 else 0.0)
+    inside = None if fence is None else (shapely.buffer(fence, -shrink, quad_segs=16) if r > 0 else fence)
     return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
                       cover=zone, inside=inside)
 
