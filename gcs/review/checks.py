@@ -44,6 +44,7 @@ from ..swarm import min_path_separation_m
 from .coverage import check_a2a, check_coverage, check_link_budget, radio_config, served_users, with_floors
 from .geometry import obstacle_clearance
 from .load import LAND_COMMANDS, C, PlanData, path_length_m, read_plan_dir
+from ..wording import count
 
 TOL_M = 0.02
 
@@ -98,7 +99,7 @@ def check_files(d: PlanData) -> CheckResult:
         if np.all(np.isfinite(u.home_m)) and np.hypot(*(u.home_m - u.launch_m)) > 1.0:
             bad.append(f"uav{u.sysid}: home item {np.hypot(*(u.home_m - u.launch_m)):.1f} m from its launch spot")
     files = 2 * len(d.uavs)
-    return CheckResult("files", not bad, f"{files} mission files agree" if not bad else f"{len(bad)} mismatches",
+    return CheckResult("files", not bad, f"{files} mission files agree" if not bad else count(len(bad), "mismatch"),
                        "; ".join(bad[:6]) or "each .plan holds the same items as its .waypoints")
 
 

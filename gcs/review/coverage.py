@@ -19,6 +19,7 @@ import numpy as np
 from ..config import RadioConfig, config_from_mapping
 from ..errors import ConfigError
 from ..radio import a2a_range_m, a2g_max_distance_m, a2g_rate_bps, received_power_dbm
+from ..wording import count
 from .load import PlanData
 
 
@@ -129,7 +130,7 @@ def check_coverage(d: PlanData, s: Served):
     loiters = head.nav_m[head.loiter_mask]
     notes = []
     if len(loiters) != len(d.hps_m):
-        notes.append(f"the head loiters {len(loiters)} times for {len(d.hps_m)} HPs")
+        notes.append(f"the head loiters {count(len(loiters), 'time')} for {count(len(d.hps_m), 'HP')}")
     else:
         off = np.linalg.norm(loiters[:, :2] - d.hps_m[:, :2], axis=1)
         notes += [f"the head's loiter {k + 1} is {off[k]:.1f} m from HP {k + 1}" for k in np.flatnonzero(off > 1.0)]
