@@ -112,7 +112,7 @@ def test_every_manifest_field_is_described_in_docs_output_files(tmp_path):
                                                                     for i in range(len(parts))}
         return any(f"`{t}`" in doc for t in tails) and f"| `{parts[0].removesuffix('[]')}" in doc
     missing = sorted(f for f in fields if not described(f))
-    assert not missing, missing
+    assert not missing, f"describe these manifest fields in docs/output-files.md: {missing}"
 
 
 def _walk(o, path, out):
