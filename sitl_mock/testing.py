@@ -52,12 +52,13 @@ def replace_vehicle(f: Fleet, sysid: int, **changes) -> None:
     f.call(apply)
 
 
-def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 7200.0):
+def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 7200.0, reached: list | None = None):
     """Fly ``missions`` (gcs Missions, head first) together on the mock's kinematics, in simulated time.
 
     Each vehicle stores its items as the autopilot does (:func:`sitl_mock.storage.store_item`),
     stands at its mission's home and starts at t = 0.  Returns (times (T,), positions (U, T, 3) as
     lat, lon in degrees and altitude above home in metres); a landed vehicle stays where it landed.
+    ``reached`` collects (vehicle index, seq, simulated s) of every MISSION_ITEM_REACHED.
     """
     import numpy as np
     from . import px4 as px4m
@@ -86,7 +87,10 @@ def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 72
         track.append([(f.pose.lat, f.pose.lon, f.pose.alt_m) for f in flights])
         if all(f.done for f in flights):
             break
-        for f in flights:
+        for u, f in enumerate(flights):
             f.step(dt_s)
+            if reached is not None:
+                reached.extend((u, seq, t + dt_s) for seq in f.reached)
+            f.reached.clear()
         t += dt_s
     return np.array(times), np.transpose(np.array(track), (1, 0, 2))

@@ -64,24 +64,26 @@ def test_without_the_timing_pass_the_lower_levels_run_ahead_and_break_c3(tmp_pat
     assert _head_tail_m(pos).max() > 1.5 * R_IJ_M
 
 
-def test_every_uav_leaves_its_climb_together_and_reaches_each_hp_together(tmp_path):
+def test_every_uav_leaves_its_climb_and_each_nav_point_together(tmp_path):
     d = _plan(tmp_path, "ardupilot")
     ap, uavs = read_plan_uavs(d)
-    times, pos = fly_in_sim([u.mission for u in uavs], ap, dt_s=0.2)
-    g = Geod(ellps="WGS84")
-    for k, it in enumerate(it for it in uavs[0].mission.items if it.command == m.MAV_CMD_NAV_LOITER_TIME):
-        arrivals = []
-        for u, uav in enumerate(uavs):
-            hp = [x for x in uav.mission.items if x.command == m.MAV_CMD_NAV_LOITER_TIME][k]
-            dist = np.asarray(g.inv(pos[u][:, 1], pos[u][:, 0], np.full(len(times), hp.lon_deg),
-                                    np.full(len(times), hp.lat_deg))[2])
-            arrivals.append(times[np.argmax(dist < 2.5)])
-        assert max(arrivals) - min(arrivals) <= 1.5, (k, arrivals)
+    events: list = []
+    times, pos = fly_in_sim([u.mission for u in uavs], ap, dt_s=0.2, reached=events)
     left = []
     for u in range(len(uavs)):
         moving = np.hypot(*(pos[u][:, :2] - pos[u][0, :2]).T) > 1e-5       # left the column above the spot
         left.append(times[np.argmax(moving)])
     assert max(left) - min(left) <= 1.0, left
+    nav = (m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_LOITER_TIME)
+    leave = []          # per UAV: when it leaves each cruise nav point (its item, or a hold right after it)
+    for u, uav in enumerate(uavs):
+        seqs = [it.seq for it in uav.mission.items if it.command in nav]
+        done = {seq: t for v, seq, t in events if v == u}
+        bounds = seqs + [next(it.seq for it in uav.mission.items if it.command == m.MAV_CMD_NAV_LAND)]
+        leave.append([max(t for s, t in done.items() if a <= s < b) for a, b in zip(bounds, bounds[1:])])
+    assert len({len(x) for x in leave}) == 1 and len(leave[0]) > 8
+    spread = np.ptp(np.array(leave), axis=0)       # the mock's 0.1 s steps add up to ~0.1 s a leg
+    assert spread.max() <= 0.5 + 0.1 * len(spread), spread
 
 
 def _wp(lat, lon, alt, cmd=m.MAV_CMD_NAV_WAYPOINT, p1=0.0):

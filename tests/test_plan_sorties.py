@@ -38,20 +38,26 @@ def _items(path: Path) -> list[list[float]]:
 
 
 def _flight(path: Path, launch: dict) -> tuple[float, list[tuple[float, float]]]:
-    """(flight time s, loiter lat/lon) of one .waypoints file, flown from its launch spot (own geometry)."""
+    """(flight time s, loiter lat/lon) of one .waypoints file, flown from its launch spot (own geometry): each
+    leg at the DO_CHANGE_SPEED in force (the first one before any), plus the dwell and NAV_DELAY holds."""
     lat, lon, alt = launch["lat"], launch["lon"], 0.0
-    length, dwell, speed, loiters = 0.0, 0.0, None, []
+    rows = _items(path)[1:]                        # row 0 is home
+    speeds = [it[5] for it in rows if int(it[3]) == mav.MAV_CMD_DO_CHANGE_SPEED]
+    assert speeds and min(speeds) > 0
+    flown, dwell, speed, loiters = 0.0, 0.0, speeds[0], []
 
     def go(la, lo, al):
-        nonlocal lat, lon, alt, length
+        nonlocal lat, lon, alt, flown
         h = GEOD.inv(lon, lat, lo, la)[2]
-        length += float(np.hypot(h, al - alt))
+        flown += float(np.hypot(h, al - alt)) / speed
         lat, lon, alt = la, lo, al
 
-    for it in _items(path)[1:]:                    # row 0 is home
+    for it in rows:
         cmd, p1, p2, la, lo, al = int(it[3]), it[4], it[5], it[8], it[9], it[10]
         if cmd == mav.MAV_CMD_DO_CHANGE_SPEED:
             speed = p2
+        elif cmd == mav.MAV_CMD_NAV_DELAY:
+            dwell += p1
         elif cmd == mav.MAV_CMD_NAV_TAKEOFF:
             go(lat, lon, al)
         elif cmd in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME):
@@ -62,8 +68,7 @@ def _flight(path: Path, launch: dict) -> tuple[float, list[tuple[float, float]]]
         elif cmd == mav.MAV_CMD_NAV_LAND:
             go(la, lo, alt)
             go(la, lo, 0.0)
-    assert speed and speed > 0
-    return length / speed + dwell, loiters
+    return flown + dwell, loiters
 
 
 @pytest.fixture(scope="module")

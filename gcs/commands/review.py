@@ -9,7 +9,7 @@ from pathlib import Path
 
 def add_parser(sub) -> None:
     p = sub.add_parser("review", help="check a plan directory and write its HTML report",
-                       description="Read the files `gcs plan` wrote (not the planner's memory), check obstacles, "
+                       description="Read the files gcs plan wrote (not the planner's memory), check obstacles, "
                                    "no-fly zones, the band, A2A range (C3), separation, coverage (C5), the link "
                                    "budget, item limits, endurance, the way home and the formation; print the "
                                    "checks and write a self-contained HTML report. Exit 1 if a check fails.")
@@ -22,6 +22,15 @@ def add_parser(sub) -> None:
                    help="review sortie K only of a plan split into sorties (default: every sortie, one table "
                         "and one report DIR/review_s<k>.html each)")
     p.add_argument("--no-html", action="store_true", help="print the checks only, write no report")
+    p.add_argument("--clearance", type=float, default=None, metavar="M",
+                   help="obstacle / no-fly clearance to require, metres (overrides the manifest's limit)")
+    p.add_argument("--min-separation", dest="min_separation", type=float, default=None, metavar="M",
+                   help="least distance between two UAVs' paths to require, metres (overrides the manifest)")
+    p.add_argument("--threshold", type=float, default=None, metavar="F",
+                   help="coverage rate Υ_Th to require, 0-1 (overrides the manifest)")
+    p.add_argument("--radio", action="append", default=[], metavar="KEY=VALUE",
+                   help="radio parameter of [radio] (e.g. threshold_dbm=-55, rate_threshold_bps=8e6), "
+                        "over the manifest's; repeat for several")
     p.set_defaults(func=run)
 
 
@@ -39,14 +48,17 @@ def format_table(review) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from ..review import review_plan, write_report
+    from ..review.coverage import parse_radio
     from ..review.load import read_manifest
     from ..sortie_files import sortie_count
 
+    radio = parse_radio(args.radio)
     n = sortie_count(read_manifest(Path(args.dir)))
     which = [args.sortie] if args.sortie is not None or n == 1 else list(range(1, n + 1))
     passed = True
     for k in which:
-        review = review_plan(args.dir, endurance_s=args.endurance_s, sortie=k)
+        review = review_plan(args.dir, endurance_s=args.endurance_s, sortie=k, clearance_m=args.clearance,
+                             min_separation_m=args.min_separation, threshold=args.threshold, radio=radio)
         if len(which) > 1:
             print(f"sortie {k} of {n}")
         print(format_table(review))

@@ -13,15 +13,21 @@ sooner and start the route early.  The pass therefore
    mission command of both ArduPilot (Copter holds position) and PX4 (navigator's NAV_CMD_DELAY),
    has no position (MAV_FRAME_MISSION, which PX4 requires) and, unlike NAV_LOITER_TIME, is not
    taken for an HP by ``gcs fly`` or ``gcs review``;
-2. **equalises every leg**: between consecutive anchors — the top of the climb, the slot, each HP
-   (NAV_LOITER_TIME, in order) and the point above the launch spot before NAV_LAND — each UAV gets a
-   ``MAV_CMD_DO_CHANGE_SPEED`` so that its section takes as long as the slowest UAV's at the
-   template's cruise speed (no UAV ever flies faster than the template says).
+2. **equalises every leg**: the anchors are the nav points from the top of the climb to the point above
+   the launch spot before NAV_LAND — every one of them when all UAVs have as many (they correspond one
+   to one: the tails' moves out to their service stations at an HP and back are the head's zero-length
+   legs there), else the top of the climb, the slot, each HP (NAV_LOITER_TIME, in order) and the return
+   point.  Each leg gets a ``MAV_CMD_DO_CHANGE_SPEED`` (where any UAV's speed changes) so that it takes
+   every UAV as long as the slowest one at the template's cruise speed — no UAV flies faster than the
+   template says; a leg too short to be slowed below ``V_MIN_M_S`` is flown at cruise speed and ended
+   with a NAV_DELAY (the head waiting at an HP while the tails move to their stations).  Every UAV gets
+   the same items, with its own values.
 
 Times come from a kinematic model of the autopilot (:data:`RATES`): horizontal legs at the mission
 speed, climbs and descents at the autopilot's default vertical speeds (ArduCopter WPNAV_SPEED_UP
 2.5 m/s, WPNAV_SPEED_DN 1.5 m/s; PX4 MPC_Z_V_AUTO_UP 3 m/s, MPC_Z_V_AUTO_DN 1.5 m/s), a leg taking
-the longer of its horizontal and vertical times; acceleration is neglected (the start margin and the
+the longer of its horizontal time (to within the 2 m waypoint radius, where both autopilots turn to the
+next one) and its vertical time; acceleration is neglected (the start margin and the
 equal structure of the missions absorb it).  A vehicle configured with other speeds desynchronises:
 ``gcs fly`` watches the head–tail distances in flight.  The return by RTL is not synchronised.
 """
@@ -42,14 +48,18 @@ C = mavlink2
 EARTH_R_M = 6378137.0
 #: the common start moment comes this long after the slowest UAV is expected at the top of its climb (s)
 START_MARGIN_S = 5.0
+#: a leg that would have to be flown slower than this is flown at the cruise speed and held at its end
+V_MIN_M_S = 1.0
 
 
 @dataclass(frozen=True)
 class Rates:
-    """Vertical speeds (m/s) an autopilot flies a mission with by default."""
+    """Vertical speeds (m/s) an autopilot flies a mission with by default, and the radius (m) within which it
+    takes a waypoint as reached and turns to the next one (ArduCopter WPNAV_RADIUS, PX4 NAV_ACC_RAD)."""
 
     up_m_s: float
     down_m_s: float
+    radius_m: float = 2.0
 
 
 RATES = {"ardupilot": Rates(2.5, 1.5), "px4": Rates(3.0, 1.5)}
@@ -78,7 +88,8 @@ def _leg(a: MissionItem, b: MissionItem) -> tuple[float, float]:
 
 
 def _leg_s(h: float, dz: float, speed: float, rates: Rates) -> float:
-    return max(h / speed, dz / rates.up_m_s if dz > 0 else -dz / rates.down_m_s)
+    """A leg's time: the longer of its horizontal part (to within the waypoint radius) and its vertical part."""
+    return max(max(h - rates.radius_m, 0.0) / speed, dz / rates.up_m_s if dz > 0 else -dz / rates.down_m_s)
 
 
 def _hold_s(it: MissionItem) -> float:
@@ -149,36 +160,68 @@ def _speed_for(items, lo: int, hi: int, target_s: float, cruise: float, rates: R
     return b
 
 
+def _legs(flights: list[list[MissionItem]]) -> list[list[int]]:
+    """Anchors of every UAV: each nav point from the top of the climb to the return point when every UAV has
+    the same number of them (they correspond one to one, as ``gcs review`` checks), else the coarse anchors."""
+    coarse = [_anchors(f) for f in flights]
+    if not coarse[0] or any(len(a) != len(coarse[0]) for a in coarse):
+        raise SafetyError("formation timing: the UAVs' missions do not have the same anchors (first route point, "
+                          f"HPs, return point): {[len(a) for a in coarse]}; cannot keep the formation in time")
+    fine = [[i for i in range(a[0], a[-1] + 1) if f[i].command in _NAV_POS] for f, a in zip(flights, coarse)]
+    return fine if all(len(a) == len(fine[0]) for a in fine) else coarse
+
+
 def synchronise(missions: Sequence[Mission], template: MissionTemplate, autopilot: str, *,
                 start_margin_s: float = START_MARGIN_S) -> tuple[tuple[Mission, ...], Timing]:
-    """The missions (head first) with the synchronised start and per-section speeds (module docstring)."""
+    """The missions (head first) with the synchronised start and per-leg speeds (module docstring)."""
     rates, cruise = RATES[autopilot], template.cruise_speed_m_s
     flights = [list(m.flight_items) for m in missions]
-    anchors = [_anchors(f) for f in flights]
-    if not anchors[0] or any(len(a) != len(anchors[0]) for a in anchors):
-        raise SafetyError("formation timing: the UAVs' missions do not have the same anchors (first route point, "
-                          f"HPs, return point): {[len(a) for a in anchors]}; cannot keep the formation in time")
+    anchors = _legs(flights)
     arrive = [timeline(f, cruise, rates)[a[0]] for f, a in zip(flights, anchors)]
     start = math.ceil(max(arrive) + start_margin_s)
     holds = [round(start - t, 1) for t in arrive]
-    n_sec = len(anchors[0]) - 1
-    section = [max(_section_s(f, a[k], a[k + 1], cruise, rates) for f, a in zip(flights, anchors))
-               for k in range(n_sec)]
-    speeds = [[round(_speed_for(f, a[k], a[k + 1], section[k], cruise, rates), 3) for k in range(n_sec)]
-              for f, a in zip(flights, anchors)]
+    n_leg = len(anchors[0]) - 1
+
+    def dwell(f, a, k):             # the hold at the leg's first anchor (its own, after the start)
+        return _hold_s(f[a[k]]) if k > 0 else 0.0
+    leg_s = [max(dwell(f, a, k) + _section_s(f, a[k], a[k + 1], cruise, rates) for f, a in zip(flights, anchors))
+             for k in range(n_leg)]
+    speeds, ends = [], []           # per UAV and leg: speed, and the hold at the leg's end (a leg too short to slow)
+    for f, a in zip(flights, anchors):
+        v_u, end_u = [], []
+        for k in range(n_leg):
+            target = leg_s[k] - dwell(f, a, k)
+            v = _speed_for(f, a[k], a[k + 1], target, cruise, rates)
+            end = 0.0
+            if v < V_MIN_M_S:
+                v, end = cruise, target - _section_s(f, a[k], a[k + 1], cruise, rates)
+            v_u.append(round(v, 3))
+            end_u.append(round(end, 1))
+        speeds.append(v_u)
+        ends.append(end_u)
+    # the same items for every UAV (only their values differ): a speed where any UAV's changes, a hold at a
+    # leg's end where any UAV needs one
+    new_speed = [k == 0 or any(v[k] != v[k - 1] for v in speeds) for k in range(n_leg)]
+    end_hold = [any(e[k] > 0.05 for e in ends) for k in range(n_leg)]
     out, flight_s = [], []
-    for m, f, a, hold, v in zip(missions, flights, anchors, holds, speeds):
+    for m, f, a, hold, v, end in zip(missions, flights, anchors, holds, speeds, ends):
         body: list[MissionItem] = []
-        pending = None          # the section's speed, set just before its first nav item
+        pending = None                  # the leg's speed, set just before its first nav item
+        where = {i: k for k, i in enumerate(a)}
         for i, it in enumerate(f):
             if pending is not None and it.command in _NAV_POS:
                 body.append(pending)
                 pending = None
             body.append(it)
-            if i == a[0]:
+            k = where.get(i)
+            if k is None:
+                continue
+            if k == 0:
                 body.append(MissionItem.cmd(C.MAV_CMD_NAV_DELAY, hold, -1.0, -1.0, -1.0))
-            if i in a[:-1]:
-                pending = MissionItem.cmd(C.MAV_CMD_DO_CHANGE_SPEED, _speed_type(f), v[a.index(i)], -1.0, 0.0)
+            elif end_hold[k - 1]:
+                body.append(MissionItem.cmd(C.MAV_CMD_NAV_DELAY, end[k - 1], -1.0, -1.0, -1.0))
+            if k < n_leg and new_speed[k]:
+                pending = MissionItem.cmd(C.MAV_CMD_DO_CHANGE_SPEED, _speed_type(f), v[k], -1.0, 0.0)
         flight_s.append(timeline(body, cruise, rates)[-1])
         new = Mission.assemble(body, autopilot=m.autopilot, home=m.home, cruise_speed_m_s=m.cruise_speed_m_s,
                                vehicle_type=m.vehicle_type, hover_speed_m_s=m.hover_speed_m_s,
@@ -188,7 +231,7 @@ def synchronise(missions: Sequence[Mission], template: MissionTemplate, autopilo
             raise SafetyError(f"formation timing: a mission has {len(new.items)} items once synchronised, more than "
                               f"the {limit} {autopilot} holds; use fewer HPs or a coarser --cell")
         out.append(new)
-    return tuple(out), Timing(float(start), tuple(holds), tuple(section), tuple(tuple(v) for v in speeds),
+    return tuple(out), Timing(float(start), tuple(holds), tuple(leg_s), tuple(tuple(v) for v in speeds),
                               tuple(flight_s))
 
 

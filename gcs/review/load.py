@@ -1,4 +1,4 @@
-"""Reading a plan directory back (DESIGN.md §4) and reconstructing what each UAV will fly.
+"""Reading a plan directory back (docs/output-files.md) and reconstructing what each UAV will fly.
 
 The review trusts only the files ``gcs plan`` wrote: ``manifest.json``, every
 ``uav<sysid>.waypoints`` (parsed with :func:`~gcs.mission.waypoints.read_waypoints`),
@@ -217,11 +217,13 @@ def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
 
     for it in mission.flight_items:
         c = it.command
-        if c == C.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
-            speed = float(it.param2)
-        elif c == C.MAV_CMD_NAV_DELAY:
-            holds += max(0.0, float(it.param1))       # the synchronised start's hold (gcs/mission/timing.py)
-        elif c in TAKEOFF_COMMANDS:
+        if c == C.MAV_CMD_DO_CHANGE_SPEED:            # not a nav point
+            speed = float(it.param2) if it.param2 > 0 else speed
+            continue
+        if c == C.MAV_CMD_NAV_DELAY:                  # a hold where it is (gcs/mission/timing.py): not a nav point
+            holds += max(0.0, float(it.param1))
+            continue
+        if c in TAKEOFF_COMMANDS:
             goto([cur[0], cur[1], _alt(it, home_alt)])
             xy = target_xy(it)
             if np.hypot(*(xy - cur[:2])) > _SAME_M:
