@@ -101,7 +101,7 @@ def test_the_contracts_cited_by_the_readme_and_the_help_are_in_the_repository():
 def test_every_manifest_field_is_described_in_docs_output_files(tmp_path):
     doc = (ROOT / "docs" / "output-files.md").read_text(encoding="utf-8")
     fields = set()
-    for extra in ([], ["--endurance-s", "600"]):                      # one sortie, several sorties
+    for extra in ([], ["--endurance-s", "720"]):          # one sortie, several sorties (720: see test_plan_sorties)
         out = tmp_path / f"p{len(extra)}"
         assert cli.main(["plan", "--area", str(ROOT / "examples" / "paper_site.geojson"), "--out", str(out),
                          "--quiet", *extra]) == 0
