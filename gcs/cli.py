@@ -17,7 +17,7 @@ from typing import Sequence
 from .errors import GcsError
 
 #: subcommand modules under gcs.commands, in the order ``--help`` lists them
-COMMANDS = ("site", "scenario", "plan", "experiment", "review", "upload", "download", "fly")
+COMMANDS = ("site", "scenario", "plan", "experiment", "review", "upload", "download", "fly", "abort")
 
 
 def register(sub, package: str, names) -> None:

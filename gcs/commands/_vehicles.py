@@ -78,8 +78,10 @@ def read_plan_uavs(directory: str | Path, sortie: int | None = None) -> tuple[st
     return autopilot, uavs
 
 
-def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link], list[Link]]:
-    """Connect every --connect / --map URL and find each wanted sysid (→ its link); LinkError if one is missing."""
+def open_links(args, wanted: list[int], cfg: LinkConfig, *, missing_ok: bool = False
+               ) -> tuple[dict[int, Link], list[Link]]:
+    """Connect every --connect / --map URL and find each wanted sysid (→ its link); LinkError if one is missing
+    (``missing_ok``: only those found are returned, if any)."""
     key = load_key(args.signing_key)
     mapped: dict[int, str] = {}
     for text in getattr(args, "map", []):
@@ -102,7 +104,7 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
                 for s in discover(lk, 0.05):
                     found.setdefault(s, lk)
         missing = [s for s in wanted if s not in found]
-        if missing:
+        if missing and not (missing_ok and len(missing) < len(wanted)):
             lk = next(iter(links.values()))
             raise LinkError("; ".join(lk.no_answer(s, f"no HEARTBEAT within {cfg.heartbeat_timeout_s:g} s")
                                       .replace(f" on {lk.url}", f" on {', '.join(urls)}") for s in missing))
@@ -110,7 +112,7 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
         for lk in links.values():
             lk.close()
         raise
-    return {s: found[s] for s in wanted}, list(links.values())
+    return {s: found[s] for s in wanted if s in found}, list(links.values())
 
 
 class ProgressBars:

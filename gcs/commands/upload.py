@@ -8,6 +8,7 @@ import time
 
 from ..errors import GcsError, UploadError
 from ..link import download_mission, upload_mission, verify_mission
+from ..link.mission_protocol import UploadInterrupted
 from ._vehicles import (ProgressBars, add_link_flags, add_sortie_flag, check_autopilots, link_config, open_links,
                         read_plan_uavs)
 
@@ -40,18 +41,21 @@ def rewrite_summary(rewrites) -> str:
     return "; ".join(parts)
 
 
-def upload_one(link, uav, bars: ProgressBars) -> dict:
+def upload_one(link, uav, bars: ProgressBars, cancel: threading.Event | None = None) -> dict:
     """Upload, read back and verify one UAV; a row of the table (never raises a GcsError)."""
     row = {"sysid": uav.sysid, "role": uav.role, "url": link.url, "items": len(uav.mission.items),
            "upload_s": None, "status": "", "ok": False, "notes": ""}
     items = uav.mission.items
     t0 = time.monotonic()
     try:
-        res = upload_mission(link, uav.sysid, items,
+        res = upload_mission(link, uav.sysid, items, cancel=cancel,
                              progress=lambda done, total: bars.update(uav.sysid, done, total, "uploading"))
         row["upload_s"] = time.monotonic() - t0
         row["notes"] = "; ".join(res.warnings)
         upload_error = None
+    except UploadInterrupted as exc:
+        row["status"] = str(exc)
+        return row
     except UploadError as exc:
         upload_error = str(exc)
     except GcsError as exc:
@@ -59,6 +63,10 @@ def upload_one(link, uav, bars: ProgressBars) -> dict:
         bars.update(uav.sysid, 0, len(items), "failed", force=True)
         return row
     bars.update(uav.sysid, len(items), len(items), "reading back", force=True)
+    if cancel is not None and cancel.is_set():
+        row["status"] = (f"sysid {uav.sysid}: interrupted after the upload, before the read-back — it holds the "
+                         f"{len(items)}-item mission, not verified: upload again (or gcs download to check)")
+        return row
     try:
         back = download_mission(link, uav.sysid)
     except GcsError as exc:
@@ -95,14 +103,24 @@ def run(args) -> int:
         raise
     bars = ProgressBars([u.sysid for u in uavs], args.quiet)
     rows: dict[int, dict] = {}
+    cancel = threading.Event()
+    finished = {u.sysid: threading.Event() for u in uavs}
     try:
         def work(u):
-            rows[u.sysid] = upload_one(by_sysid[u.sysid], u, bars)
-        threads = [threading.Thread(target=work, args=(u,), name=f"upload {u.sysid}") for u in uavs]
+            try:
+                rows[u.sysid] = upload_one(by_sysid[u.sysid], u, bars, cancel)
+            finally:
+                finished[u.sysid].set()
+        threads = [threading.Thread(target=work, args=(u,), name=f"upload {u.sysid}", daemon=True) for u in uavs]
         for t in threads:
             t.start()
-        for t in threads:
-            t.join()
+        try:
+            # wait on events, not Thread.join: a join interrupted by Ctrl-C can leave the thread looking dead
+            while not all(e.wait(0.1) for e in finished.values()):
+                pass
+        except KeyboardInterrupt:
+            cancel.set()
+            return _interrupted(uavs, rows, finished, bars)
     finally:
         bars.close()
         for lk in links:
@@ -121,3 +139,23 @@ def run(args) -> int:
     for text in failed:
         print(f"gcs: error: {text}", file=sys.stderr, flush=True)
     return 1 if failed else 0
+
+
+def _interrupted(uavs, rows: dict, finished: dict, bars: ProgressBars) -> int:
+    """Ctrl-C: let each upload stop where it is, then say per vehicle what it now holds (exit 130)."""
+    end = time.monotonic() + 5.0
+    for e in finished.values():
+        e.wait(max(0.0, end - time.monotonic()))
+    print("gcs upload: interrupted — what each vehicle now holds:", file=sys.stderr)
+    for u in uavs:
+        r = rows.get(u.sysid)
+        if r is None:
+            done, total, note = bars.state.get(u.sysid, (0, 0, ""))
+            text = f"sysid {u.sysid}: still {note or 'busy'} ({done}/{total}) when interrupted — upload again"
+        elif r["ok"]:
+            text = f"sysid {u.sysid}: complete mission, verified"
+        else:
+            text = r["status"]
+        print(f"  {text}", file=sys.stderr)
+    sys.stderr.flush()
+    return 130

@@ -38,8 +38,9 @@ class _Upload:
     BURST = 4
 
     def __init__(self, link: Link, info: VehicleInfo, items: Sequence[MissionItem], mission_type: int,
-                 progress: Progress | None) -> None:
+                 progress: Progress | None, cancel=None) -> None:
         self.link, self.cfg, self.info = link, link.config, info
+        self.cancel = cancel
         self.sysid, self.compid = info.sysid, info.compid
         self.items, self.n, self.type = list(items), len(items), mission_type
         self.what = TYPE_NAMES.get(mission_type, f"type {mission_type}")
@@ -117,7 +118,8 @@ class _Upload:
         if upto is not None:
             return f"partial {self.what}, {self._held(upto)} of {self.n} items"
         k = self._held(max(self.highest, 0))
-        maybe = f" or {k + 1}" if (k == self.highest and k in self.sent) else ""   # the last one may be lost
+        hi = self._held(self.n)         # items sent from 0 on (asked for or ahead): some may have been stored
+        maybe = f" or {hi}" if hi == k + 1 else f" to {hi}" if hi > k + 1 else ""
         return f"partial {self.what}, {k}{maybe} of {self.n} items"
 
     def _fail(self, text: str) -> UploadError:
@@ -152,7 +154,10 @@ class _Upload:
             self._send_count()
             deadline = time.monotonic() + self.rto.value
             while True:
-                msg = sub.get(deadline - time.monotonic())
+                if self.cancel is not None and self.cancel.is_set():
+                    raise UploadInterrupted(f"sysid {self.sysid}: upload interrupted — {self._holds()} — upload again")
+                msg = sub.get(min(deadline - time.monotonic(), 0.1) if self.cancel is not None
+                              else deadline - time.monotonic())
                 now = time.monotonic()
                 if msg is None:
                     if now < deadline:
@@ -248,16 +253,21 @@ class _Upload:
                             self.info.autopilot_name, (f"{warning}; the read-back confirms all {self.n} items",))
 
 
+class UploadInterrupted(UploadError):
+    """The upload was cancelled (Ctrl-C); the message says what the vehicle now holds."""
+
+
 def upload_mission(link: Link, sysid: int, items: Sequence[MissionItem], *, mission_type: int = MISSION,
-                   progress: Progress | None = None) -> UploadResult:
+                   progress: Progress | None = None, cancel=None) -> UploadResult:
     """Upload ``items`` (seq 0..n-1; for ArduPilot item 0 is home) to vehicle ``sysid``.
 
     ``progress(done, total)`` is called as the vehicle asks for items.  Raises UploadError
-    (naming the vehicle and what it now holds) or LinkError (no vehicle).
+    (naming the vehicle and what it now holds) or LinkError (no vehicle); once the threading.Event
+    ``cancel`` is set, UploadInterrupted saying what the vehicle holds.
     """
     items = list(items)
     _check_items(items, mission_type, sysid)
-    return _Upload(link, ready_vehicle(link, sysid), items, mission_type, progress).run()
+    return _Upload(link, ready_vehicle(link, sysid), items, mission_type, progress, cancel).run()
 
 
 __all__ = ["FENCE", "MISSION", "RALLY", "UploadResult", "download_mission", "upload_mission"]
