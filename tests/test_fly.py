@@ -97,3 +97,36 @@ def test_a_vehicle_that_disarms_in_flight_is_reported_and_fly_exits_1(tmp_path, 
     assert "sysid 1: landed" in cap.out and "sysid 2: DISARMED before completing its mission" in cap.out
     assert re.search(r"gcs: error: sysid 2: disarmed in the air at \d+\.\d m", cap.err)
     assert "sysid 1:" not in cap.err
+
+
+def test_fly_watches_head_tail_distances_and_reports_a_breach_of_c3(tmp_path, capsys):
+    """Head (sysid 1) and a near tail (2) fly side by side 4.6 m apart; tail 3 flies the same track ~146 m east,
+    beyond r_ij = 99.4 m: only tail 3 is reported, with its distance (checked here with pyproj)."""
+    from pyproj import Geod
+    from gcs.mission.waypoints import write_waypoints
+    from sitl_mock.testing import sample_mission
+    import json
+    lat, lon = -35.363261, 149.165230
+    homes = {1: (lat, lon, 584.0), 2: (lat, lon + 5e-5, 584.0), 3: (lat, lon + 1.6e-3, 584.0)}
+    uavs = []
+    for s, home in homes.items():
+        write_waypoints(sample_mission(3, home=home, spacing_deg=1e-4, alt_m=20.0, loiter_s=2.0),
+                        tmp_path / f"uav{s}.waypoints")
+        uavs.append({"sysid": s, "role": "head" if s == 1 else "tail", "file": f"uav{s}.waypoints"})
+    (tmp_path / "manifest.json").write_text(json.dumps({"mission": {"autopilot": "ardupilot"}, "uavs": uavs,
+                                                        "limits": {"a2a_range_m": 99.403}}))
+    with contextlib.ExitStack() as stack:
+        fs = {s: stack.enter_context(fleet(1, sysid_base=s, home=h, speedup=SPEEDUP, warmup_s=0.0))
+              for s, h in homes.items()}
+        assert main(["upload", str(tmp_path)] + _urls(fs) + QUICK + FORCE) == 0
+        assert main(["fly", str(tmp_path), "--timeout-s", "60"] + _urls(fs) + QUICK) == 0
+    out = capsys.readouterr().out
+    apart = Geod(ellps="WGS84").inv(lon, lat, lon + 1.6e-3, lat)[2]
+    breach = re.search(r"C3 breach: sysid 3 is (\d+\.\d) m from the head \(sysid 1\), beyond r_ij = 99\.4 m", out)
+    assert breach and abs(float(breach.group(1)) - apart) < 30.0, out
+    assert "C3 breach: sysid 2" not in out
+    far = {int(s): float(d) for s, d in re.findall(r"C3 sysid (\d): farthest (\d+\.\d) m from the head", out)}
+    # 4.6 m and 146 m apart, give or take the staggered start and positions sampled 2.5 simulated s apart
+    assert far[2] < 30.0 and abs(far[3] - apart) < 30.0
+    share = float(re.search(r"C3 sysid 3: .* beyond it [\d.]+ s = (\d+) %", out).group(1))
+    assert share == 100
