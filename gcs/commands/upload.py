@@ -9,7 +9,8 @@ import time
 from ..errors import GcsError, UploadError
 from ..link import download_mission, upload_mission, verify_mission
 from ..link.mission_protocol import UploadInterrupted
-from ._vehicles import (ProgressBars, add_link_flags, add_sortie_flag, check_autopilots, link_config, open_links,
+from ._vehicles import (ProgressBars, add_link_flags, add_sortie_flag, check_autopilots, fold_notes, link_config,
+                        links_given, open_links,
                         read_plan_uavs)
 
 
@@ -44,14 +45,14 @@ def rewrite_summary(rewrites) -> str:
 def upload_one(link, uav, bars: ProgressBars, cancel: threading.Event | None = None) -> dict:
     """Upload, read back and verify one UAV; a row of the table (never raises a GcsError)."""
     row = {"sysid": uav.sysid, "role": uav.role, "url": link.url, "items": len(uav.mission.items),
-           "upload_s": None, "status": "", "ok": False, "notes": ""}
+           "upload_s": None, "status": "", "ok": False, "notes": []}
     items = uav.mission.items
     t0 = time.monotonic()
     try:
         res = upload_mission(link, uav.sysid, items, cancel=cancel,
                              progress=lambda done, total: bars.update(uav.sysid, done, total, "uploading"))
         row["upload_s"] = time.monotonic() - t0
-        row["notes"] = "; ".join(res.warnings)
+        row["notes"] = list(dict.fromkeys(res.warnings))
         upload_error = None
     except UploadInterrupted as exc:
         row["status"] = str(exc)
@@ -88,6 +89,7 @@ def upload_one(link, uav, bars: ProgressBars, cancel: threading.Event | None = N
 def run(args) -> int:
     from ..review import refuse_if_failed
 
+    links_given(args)                       # before the review: a missing --connect is bad input (exit 2)
     if args.force:
         print("warning: --force: uploading without the review gate", file=sys.stderr)
     else:
@@ -131,10 +133,12 @@ def run(args) -> int:
         up = f"{r['upload_s']:.2f} s" if r["upload_s"] is not None else "-"
         print(f"{u.sysid:>5}  {u.role:<4}  {r['items']:>5}  {up:>7}  {r['url']:<24}  "
               f"{'ok' if r['ok'] else 'FAILED'}: {r['status'].removeprefix(f'sysid {u.sysid}: ')}")
-        if r["notes"]:
-            print(f"{'':>7}note: {r['notes']}")
-        if r["ok"] and r.get("rewrites") and not args.quiet:
-            print(f"{'':>7}kept as {autopilot} stores them: {r['rewrites']}")
+    notes = [(u.sysid, f"note: {note}") for u in uavs for note in rows[u.sysid]["notes"]]
+    if not args.quiet:
+        notes += [(u.sysid, f"kept as {autopilot} stores them: {rows[u.sysid]['rewrites']}")
+                  for u in uavs if rows[u.sysid]["ok"] and rows[u.sysid].get("rewrites")]
+    for line in fold_notes(notes, len(uavs)):
+        print(line)
     failed = [rows[u.sysid]["status"] for u in uavs if not rows[u.sysid]["ok"]]
     for text in failed:
         print(f"gcs: error: {text}", file=sys.stderr, flush=True)
