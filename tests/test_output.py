@@ -142,14 +142,21 @@ def test_an_interrupt_during_the_swap_is_held_until_the_new_folder_is_in_place(t
         (d / "uav1.waypoints").write_text("old")
     real_replace = os.replace
 
+    # a test runner started in the background of a non-interactive shell inherits SIGINT ignored:
+    # give this process Python's own handler, as an interactive terminal would
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+
     def replace_then_ctrl_c(a, b):
         os.kill(os.getpid(), signal.SIGINT)          # Ctrl-C between the two renames
         real_replace(a, b)
     monkeypatch.setattr(os, "replace", replace_then_ctrl_c)
-    with pytest.raises(KeyboardInterrupt):
-        with reserve_dir(out) as d:
-            _plan_marker(d)
-            (d / "uav1.waypoints").write_text("new")
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with reserve_dir(out) as d:
+                _plan_marker(d)
+                (d / "uav1.waypoints").write_text("new")
+    finally:
+        signal.signal(signal.SIGINT, previous)
     monkeypatch.undo()
     assert (out / "uav1.waypoints").read_text() == "new"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["plan"]
