@@ -30,7 +30,8 @@ def test_clear_straight_lines_home_end_every_mission_with_rtl(tmp_path, rtl_temp
                      "--alt-min", "30", "--alt-max", "100", "--cell", "10")
     assert man["mission"]["return"] == "rtl"
     for uav in man["uavs"]:
-        items = read_waypoints(out / uav["file"]).items
+        timing = (mav.MAV_CMD_NAV_DELAY, mav.MAV_CMD_DO_CHANGE_SPEED)       # the formation timing's holds, speeds
+        items = [it for it in read_waypoints(out / uav["file"]).items if it.command not in timing]
         assert items[-1].command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH
         assert items[-3].command == mav.MAV_CMD_NAV_LOITER_TIME          # the last HP's hover station,
         assert items[-2].command == mav.MAV_CMD_NAV_WAYPOINT             # back in the cruise slot, then home
