@@ -27,7 +27,7 @@ class Timing:
     rerequest_s: float = 1.0
     upload_timeout_s: float = 8.0
     heartbeat_s: float = 1.0
-    position_s: float = 0.25
+    position_s: float = 0.25       # GLOBAL_POSITION_INT period when ``permissive`` streams it unasked
 
 
 @dataclass(frozen=True)
@@ -140,8 +140,8 @@ class Vehicle:
 
     def attach(self, chan) -> None:
         """A ground station connected: greet it with a HEARTBEAT at once (then at 1 Hz); no streams yet."""
-        rates = (PERMISSIVE_RATES_HZ if self.cfg.permissive else PX4_DEFAULT_RATES_HZ if self.autopilot == "px4"
-                 else {})
+        rates = ({**PERMISSIVE_RATES_HZ, "GLOBAL_POSITION_INT": 1.0 / self.timing.position_s} if self.cfg.permissive
+                 else PX4_DEFAULT_RATES_HZ if self.autopilot == "px4" else {})
         chan.streams = LinkStreams.with_rates(rates)
         self.channels.append(chan)
         chan.send(self._heartbeat(time.monotonic()))

@@ -101,3 +101,33 @@ def test_ctrl_c_during_fly_changes_nothing_in_the_air_then_abort_holds_and_lands
         assert all(state(s)[2] == 0.0 and state(s)[1] == 9 for s in vs)  # COPTER_MODE_LAND, on the ground
         assert main(["abort", str(d)] + urls) == 0
         assert capsys.readouterr().out.count("disarmed: left alone") == 2
+
+
+def test_abort_rtl_where_the_manifest_clears_the_way_home_returns_each_vehicle_and_fly_reports_it(tmp_path, capsys):
+    import json
+    d = _plan_dir(tmp_path, [1, 2], n=6)
+    man = json.loads((d / "manifest.json").read_text())
+    man["mission"]["return"] = "rtl"                        # `gcs plan` found every straight line home clear
+    (d / "manifest.json").write_text(json.dumps(man))
+    with contextlib.ExitStack() as stack:
+        fs = _fleets(stack, [1, 2], speedup=4.0, warmup_s=0.0)
+        urls = _urls(fs)
+        assert main(["upload", str(d)] + urls + ["--quiet", "--force"]) == 0
+        vs = {s: f.vehicles[0] for s, f in fs.items()}
+        codes = []
+        fly = threading.Thread(target=lambda: codes.append(main(["fly", str(d), "--timeout-s", "60"] + urls)))
+        fly.start()
+        try:
+            _wait(lambda: all(fs[s].call(lambda v=vs[s]: v.pose.alt_m) > 10.0 for s in vs), 60, "the climb")
+            assert main(["abort", str(d)] + urls + ["--action", "rtl"]) == 0
+            assert all(fs[s].call(lambda v=vs[s]: v.mode) == 6 for s in vs)      # COPTER_MODE_RTL
+        finally:
+            fly.join(90)
+        homes = {s: fs[s].call(lambda v=vs[s]: (v.armed, v.pose.alt_m, v.pose.lat, v.pose.lon, v.cfg.home))
+                 for s in vs}
+    assert codes == [1]                                     # landed, but not every HP was reached
+    out = capsys.readouterr().out
+    assert out.count("ok: returning home") == 2
+    for s, (armed, alt, lat, lon, home) in homes.items():
+        assert not armed and alt == 0.0 and abs(lat - home[0]) < 3e-5 and abs(lon - home[1]) < 3e-5
+        assert re.search(rf"^\s+{s}\s+\w+\s+0/1 .* landed, 1 HP\(s\) not reached$", out, re.M)

@@ -173,3 +173,11 @@ def test_plan_flag_starts_one_vehicle_per_uav_with_its_sysid_at_its_launch_spot(
     finally:
         p.terminate()
         p.wait(10)
+
+
+def test_permissive_mode_is_the_old_mock_telemetry_unasked_and_arming_at_once(fleet):
+    f = fleet(permissive=True)
+    g = RawGcs(f.ports[0])
+    assert g.recv({"GLOBAL_POSITION_INT"}, 1.0) is not None                          # nobody asked
+    assert cmd(g, m.MAV_CMD_DO_SET_MODE, 1, m.COPTER_MODE_AUTO) == m.MAV_RESULT_FAILED  # no mission yet
+    assert cmd(g, m.MAV_CMD_COMPONENT_ARM_DISARM, 1) == m.MAV_RESULT_ACCEPTED          # no warm-up

@@ -134,6 +134,7 @@ def run(args) -> int:
         elif kind == "disarmed":
             say(f"sysid {sysid}: DISARMED before completing its mission (last item reached: {value})")
     flight = started = None
+    starting_done = False
     try:
         preflight(args, autopilot, uavs, by_sysid, cfg)
         flight = SwarmFlight(by_sysid, on_event)
@@ -144,11 +145,15 @@ def run(args) -> int:
         started = []
         flight_started = flight.start([u.sysid for u in uavs], on_started=lambda s, dt: (
             started.append(s), say(f"sysid {s}: armed and started ({dt:.1f} s)")))
+        starting_done = True
         watch = _c3_watch(uavs, manifest, say)
         flight.follow(flight_started, args.timeout_s, watch=watch.update if watch else None)
         logs = flight.logs(args.timeout_s)
     except KeyboardInterrupt:
-        _interrupted(args, started or [], [u.sysid for u in uavs])
+        starting = None
+        if started is not None and not starting_done:     # interrupted between two vehicles' starts
+            starting = next((u.sysid for u in uavs if u.sysid not in started), None)
+        _interrupted(args, started or [], starting)
         return 130
     except GcsError:
         raise
@@ -196,15 +201,18 @@ def wait_ready(flight: SwarmFlight, uavs, args) -> None:
         bars.close()
 
 
-def _interrupted(args, started: list[int], sysids: list[int]) -> None:
+def _interrupted(args, started: list[int], starting: int | None) -> None:
+    """Ctrl-C: nothing is sent; say which vehicles fly on and how to stop them."""
     connect = " ".join(link_args(args) + ([f"--sortie {args.sortie}"] if args.sortie else []))
+    lines = []
     if started:
-        flying = ", ".join(map(str, started))
-        print(f"gcs fly: interrupted — stopped following. Nothing was sent to the vehicles: sysid {flying} fly on "
-              f"with their missions.", file=sys.stderr)
-        print(f"To stop them: gcs abort {args.dir} {connect} [--action hold|land|rtl] (hold by default)",
-              file=sys.stderr, flush=True)
+        lines.append(f"gcs fly: interrupted — stopped following. Nothing was sent to the vehicles: sysid "
+                     f"{', '.join(map(str, started))} fly on with their missions.")
     else:
-        print("gcs fly: interrupted before any vehicle was started; nothing was armed by this run "
-              f"(a vehicle being armed when interrupted disarms itself on the ground: check sysid "
-              f"{', '.join(map(str, sysids))})", file=sys.stderr, flush=True)
+        lines.append("gcs fly: interrupted before any vehicle was started; nothing more was sent.")
+    if starting is not None:
+        lines.append(f"sysid {starting} was being started: if it armed, it stands armed on the ground and "
+                     "disarms itself after DISARM_DELAY s (or disarm it with the command below).")
+    if started or starting is not None:
+        lines.append(f"To stop them: gcs abort {args.dir} {connect} [--action hold|land|rtl] (hold by default)")
+    print("\n".join(lines), file=sys.stderr, flush=True)
