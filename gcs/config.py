@@ -80,7 +80,7 @@ class DeployConfig:
 
     threshold: float = _spec(0.9, lo=0.0, hi=1.0, lo_open=True, doc="Υ_Th: required coverage rate")
     hps: int | None = _spec(None, lo=1, hi=1000, optional=True, doc="fixed number of HPs N (default: fewest)")
-    max_hps: int = _spec(20, lo=1, hi=1000, doc="largest N tried when searching the fewest HPs")
+    max_hps: int = _spec(100, lo=1, hi=1000, doc="largest N tried when searching the fewest HPs")
     method: str = _spec("exact", choices=("kmeans", "greedy", "exact"),
                         doc="HP selection method (kmeans = the paper's Algorithm 1)")
     n_init: int = _spec(10, lo=1, hi=1000, doc="K-means restarts")
@@ -89,8 +89,9 @@ class DeployConfig:
                               doc="generate this many GUs (Poisson point process) when the site has none")
     search_radius_m: float | None = _spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True,
                                           doc="how far a blocked K-means HP may be moved (m; default r_s)")
-    time_limit_s: float = _spec(10.0, lo=0.0, hi=86400.0, lo_open=True,
-                                doc="time limit of each exact (MILP) HP programme (s)")
+    time_limit_s: float = _spec(30.0, lo=0.0, hi=86400.0, lo_open=True,
+                                doc="time budget of the whole HP search (s): coverage matrix, heuristic, bound "
+                                    "and exact programme")
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,9 @@ Methods (``DeployConfig.method``, ``--hp-method``):
 
 The default is ``exact``: on the Fig. 3 scenarios (100 instances) it reaches
 Υ_Th = 0.9 with 4.04 HPs on average against 4.08 for greedy and 4.93 for
-K-means, in at most 0.11 s per search (bench/bench_deploy.py).  Greedy is the
-fallback for programmes too large or too slow for HiGHS (the error says so).
+K-means, in at most 0.11 s per search (bench/bench_deploy.py).  The fewest-HP search
+runs within one time budget (:mod:`gcs.hp_search`): greedy + local search, an LP lower
+bound, and the exact programme where tractable; it reports its bound and gap.
 
 Υ counts each GU once, over all HPs (the union).  Step 13 of Algorithm 1 counts
 per cluster, which can only give less: a GU near a neighbouring centroid is
@@ -42,12 +43,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import scipy.sparse as sp
+
 from . import deploy_methods as dm
+from . import hp_search as hs
 from .config import DeployConfig
-from .errors import ConfigError, CoverageError, SiteError, UnreachableError
+from .errors import ConfigError, CoverageError, PlanningError, SiteError, UnreachableError
 from .grid import Grid
 
 TOL_M = dm.TOL_M
+#: above this many candidate × GU pairs the coverage matrix is built sparse (gcs.hp_search)
+DENSE_PAIRS = 4_000_000
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -79,6 +85,7 @@ class Deployment:
     threshold: float         # Υ_Th
     raw_xy: np.ndarray       # (N, 2) the method's positions before snapping (centroids for kmeans)
     moved: tuple = ()        # ((hp index, (e, n) from, (e, n) to, reason), ...) for relocated HPs
+    search: hs.SearchReport | None = None   # the fewest-HP search's bound, gap and time (greedy/exact)
 
     @property
     def n_hps(self) -> int:
@@ -251,8 +258,12 @@ def _kmeans_hps(users, n, cfg, seed, where: _Where):
     return _centres(where.grid, cells), cells, cent, moved
 
 
-def _problem(users, radius_m: float, where: _Where, exact: bool):
-    """Candidate HP positions → (CoverProblem, (P, 3) positions, (P, 3) cells)."""
+def _problem(users, radius_m: float, where: _Where, exact: bool, progress=None):
+    """Candidate HP positions → (CoverProblem, (P, 3) positions, (P, 3) cells).
+
+    Beyond :data:`DENSE_PAIRS` candidate × GU pairs the sets are a sparse matrix built
+    tile by tile (:func:`gcs.hp_search.coverage_matrix`), equal sets merged, none dropped
+    as dominated (the search's bound does not need it)."""
     if where.grid is None:
         pts = dm.circle_candidates(users, radius_m)
         pos = np.column_stack([pts, np.full(len(pts), where.altitude_m)])
@@ -262,6 +273,13 @@ def _problem(users, radius_m: float, where: _Where, exact: bool):
         i, j, k, prefer = _grid_columns(where.grid, where.k0)
         cells = np.column_stack([i, j, k]).astype(np.int64)
         pos = _centres(where.grid, cells)
+        if len(pos) * len(users) > DENSE_PAIRS:
+            a = hs.coverage_matrix(users, pos, lambda u, p, c: dm.disc_sets(u, p, radius_m), radius_m, cells,
+                                   progress=progress)
+            keep = hs.distinct_rows(a, prefer, users, pos)
+            sets = a[keep]
+            coverable = int((np.diff(sets.tocsc().indptr) > 0).sum())
+            return dm.CoverProblem(pos[keep, :2], sets, keep.astype(np.int64), coverable), pos, cells
     return dm.build_problem(users, pos[:, :2], radius_m, prefer=prefer, drop_dominated=exact), pos, cells
 
 
@@ -284,44 +302,57 @@ def _search_kmeans(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Wh
     return None, best, (f"; some N could not be placed: {last_err}" if last_err is not None else "")
 
 
-def _search_cover(users, radius_m, n_fixed, cfg: DeployConfig, where: _Where, need: int):
-    """Greedy or exact for a fixed N, or the fewest N reaching Υ_Th → (solution or None, best, note)."""
+def _search_cover(users, radius_m, n_fixed, cfg: DeployConfig, where: _Where, need: int, budget: hs.Budget,
+                  progress=None):
+    """Greedy or exact for a fixed N, or the fewest N reaching Υ_Th, all within ``budget``
+    → (solution or None, best, note, SearchReport or None)."""
     m = users.shape[0]
-    problem, pos, cells = _problem(users, radius_m, where, exact=(cfg.method == "exact"))
+    problem, pos, cells = _problem(users, radius_m, where, exact=(cfg.method == "exact"), progress=progress)
     note = (f"; only {problem.coverable} of {m} GUs lie within r_s of a free cube"
             if where.grid is not None and problem.coverable < m else "")
-    best = None
+    sparse = sp.issparse(problem.sets)
+    best, report = None, None
     if n_fixed is not None:
-        chosen = (dm.greedy_sweep(problem, n_fixed)[-1] if cfg.method == "greedy"
-                  else dm.exact_max_cover(problem, n_fixed, cfg.time_limit_s))
+        if cfg.method == "greedy" or sparse:
+            chosen = hs.max_cover(problem.sets, n_fixed, budget)
+        else:
+            try:
+                chosen = dm.exact_max_cover(problem, n_fixed, max(budget.remaining(), 0.1))
+            except PlanningError:         # the budget ran out: the heuristic's answer
+                chosen = hs.max_cover(problem.sets, n_fixed, budget)
     elif cfg.method == "greedy":
         chosen = None
-        for sel in dm.greedy_sweep(problem, cfg.max_hps):
-            count = dm.covered_count(problem, sel)
+        for sel in (hs.greedy_prefixes(problem.sets, cfg.max_hps) if sparse else dm.greedy_sweep(problem, cfg.max_hps)):
+            count = hs.served_count(problem.sets, sel)
             if count >= need:
                 chosen = sel
                 break
             if best is None or count > best[0]:
                 best = (count, len(sel))
     else:
-        chosen = dm.exact_fewest(problem, need, cfg.max_hps, cfg.time_limit_s)
+        chosen, report = hs.fewest_cover(problem.sets, need, cfg.max_hps, budget, progress)
         if chosen is None:
-            sel = dm.exact_max_cover(problem, cfg.max_hps, cfg.time_limit_s)
-            best = (dm.covered_count(problem, sel), len(sel))
+            sel = hs.max_cover(problem.sets, cfg.max_hps, budget)
+            best = (hs.served_count(problem.sets, sel), len(sel))
+            note += (f"; no N <= {cfg.max_hps} can (lower bound {report.lower_bound}, {report.bound})"
+                     if report.lower_bound > cfg.max_hps else f"; {report.note or 'none found'}")
     if chosen is None:
-        return None, best, note
+        return None, best, note, report
     src = problem.source[chosen]
-    return (pos[src], cells[src], pos[src, :2], ()), None, note
+    return (pos[src], cells[src], pos[src, :2], ()), None, note, report
 
 
-def _select(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, enforce: bool) -> Deployment:
+def _select(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, enforce: bool,
+            progress=None) -> Deployment:
     m = users.shape[0]
     need = required_covered(cfg.threshold, m)
     method = cfg.method
+    search = None
     if method == "kmeans":
         sol, best, note = _search_kmeans(users, radius_m, n_fixed, cfg, seed, where, need)
     else:
-        sol, best, note = _search_cover(users, radius_m, n_fixed, cfg, where, need)
+        sol, best, note, search = _search_cover(users, radius_m, n_fixed, cfg, where, need,
+                                                hs.Budget(cfg.time_limit_s), progress)
     if sol is None:
         count, n = best if best is not None else (0, 0)
         raise CoverageError(
@@ -331,7 +362,8 @@ def _select(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, en
     hps, cell_idx, raw, moved = sol
     report = coverage_rate(users, hps, radius_m)
     dep = Deployment(hps_m=_frozen(hps), cells=_frozen(cell_idx), coverage=report, method=method,
-                     radius_m=float(radius_m), threshold=float(cfg.threshold), raw_xy=_frozen(raw), moved=moved)
+                     radius_m=float(radius_m), threshold=float(cfg.threshold), raw_xy=_frozen(raw), moved=moved,
+                     search=search)
     if enforce and n_fixed is not None and report.covered_count < need:
         raise CoverageError(
             f"deploy: --hps {n_fixed} with --hp-method {method} gives Υ = {report.rate:.3f} "
@@ -341,7 +373,7 @@ def _select(users, radius_m, n_fixed, cfg: DeployConfig, seed, where: _Where, en
 
 
 def select_hps(users_xy: np.ndarray, grid: Grid, radius_m: float, altitude_m: float,
-               deploy_cfg: DeployConfig, seed: int, *, enforce_threshold: bool = True) -> Deployment:
+               deploy_cfg: DeployConfig, seed: int, *, enforce_threshold: bool = True, progress=None) -> Deployment:
     """Choose the HPs on the grid (Algorithm 1 or a coverage method) and their coverage Υ (eq. 3).
 
     GUs ``users_xy`` (M, 2) east/north m; coverage radius r_s ``radius_m``;
@@ -357,7 +389,7 @@ def select_hps(users_xy: np.ndarray, grid: Grid, radius_m: float, altitude_m: fl
     search = deploy_cfg.search_radius_m if deploy_cfg.search_radius_m is not None else float(radius_m)
     where = _Where(grid=grid, k0=grid.layer_of(altitude_m), altitude_m=float(altitude_m), search_m=search,
                    radius_m=float(radius_m))
-    return _select(users, float(radius_m), deploy_cfg.hps, deploy_cfg, seed, where, enforce_threshold)
+    return _select(users, float(radius_m), deploy_cfg.hps, deploy_cfg, seed, where, enforce_threshold, progress)
 
 
 def select_hps_free(users_xy: np.ndarray, radius_m: float, n: int | None = None,

@@ -40,6 +40,8 @@ MAX_MILP_NONZEROS = 2_000_000
 #: largest grid-free candidate list (2 per GU pair within 2 r_s, plus the GUs)
 MAX_CANDIDATES = 400_000
 _CHUNK = 1 << 22  # distance evaluations per chunk (bounds temporary memory to ~100 MB)
+#: largest C²·M of the all-pairs dominance check (beyond it dominated sets are kept: still exact)
+DOMINANCE_WORK = 2e10
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,15 @@ def cover_bits(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float):
     return bits, count, spread
 
 
+def disc_sets(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float) -> np.ndarray:
+    """(P, M) bool: GU m within horizontal distance r_s of point p (eq. 3)."""
+    users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
+    pts = np.asarray(points_xy, dtype=float)
+    pts = pts.reshape(-1, pts.shape[-1])[:, :2]
+    d2 = (pts[:, None, 0] - users[None, :, 0]) ** 2 + (pts[:, None, 1] - users[None, :, 1]) ** 2
+    return d2 <= (radius_m + TOL_M) ** 2
+
+
 def circle_candidates(users_xy: np.ndarray, radius_m: float) -> np.ndarray:
     """GU positions plus the pairwise intersections of their r_s-circles (a sufficient set), (C, 2) m."""
     users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
@@ -122,7 +133,7 @@ def build_problem(users_xy: np.ndarray, points_xy: np.ndarray, radius_m: float,
     _, first = np.unique(keys, return_index=True)
     keep = order[np.sort(first)]
     sets = np.unpackbits(bits[keep], axis=1, count=m).astype(bool)
-    if drop_dominated:
+    if drop_dominated and float(sets.shape[0]) ** 2 * m <= DOMINANCE_WORK:
         mask = _undominated(sets)
         keep, sets = keep[mask], sets[mask]
     coverable = int(sets.any(axis=0).sum())

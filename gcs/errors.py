@@ -57,6 +57,7 @@ class EnduranceError(SafetyError):
     def __init__(self, message: str, excess_s: float = 0.0) -> None:
         super().__init__(message)
         self.excess_s = float(excess_s)
+        self.sortie: int | None = None      # 0-based index of the sortie that ran over, when there are several
 
 
 class MissionFormatError(InputError):

@@ -41,6 +41,7 @@ from .trajectory.smooth import segment_is_clear
 
 Progress = Callable[[str, int, int], None]
 _SPLIT_ATTEMPTS = 4     # re-splits with a tighter budget when a flown sortie runs over its model
+_SINGLE_TRY = 1.15      # the one-flight plan is tried when its modelled time is within this of the endurance
 
 
 @dataclass(frozen=True)
@@ -233,6 +234,7 @@ class _LevelSafetyError(SafetyError):
     """Launch row, C3 at launch or separation refused; ``changes_level``: a head track changed level."""
 
     changes_level = False
+    deployment = None        # the HPs it happened with (reused on one level when they all fit there)
 
 
 def _overhead_s(formation: Formation, cfg: PlanConfig, planning: Grid, home, template: MissionTemplate) -> float:
@@ -258,38 +260,80 @@ def _leg_estimates_m(steps: np.ndarray, nodes: np.ndarray, cell_m: float) -> np.
         return np.where(manhattan > 0, straight * steps / manhattan, 0.0)
 
 
-def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, home, radius, hover_alt, tick):
-    """HPs on ``planning``, then one sortie, or the sortie split when one flight exceeds the endurance."""
-    dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
+def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, home, radius, hover_alt, progress,
+                    dep=None):
+    """HPs on ``planning`` (unless given), then one sortie, or the sortie split when one flight exceeds
+    the endurance."""
+    tick = (lambda d, t: progress("route", d, t)) if progress else None
+    if dep is None:
+        dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed,
+                         progress=progress)
     nodes = np.vstack([np.asarray(home, dtype=np.int64).reshape(1, 3), dep.cells])
     labels = ("home",) + tuple(f"HP {i}" for i in range(1, dep.n_hps + 1))
     graph = cube_graph(planning, 6)
+    steps = None
+
+    planned: dict[tuple[int, ...], Route] = {}      # a re-split keeps the sorties it did not change
+
+    def route_of(g):
+        key = tuple(sorted(g))
+        if key not in planned:
+            sub = None if steps is None else steps[np.ix_([0, *key], [0, *key])]
+            planned[key] = plan_route(planning, home, dep.cells[[v - 1 for v in key]], cfg.trajectory, cfg.seed,
+                                      progress=tick, labels=("home",) + tuple(labels[v] for v in key), graph=graph,
+                                      cost=sub)
+        return key, planned[key]
 
     def fly(groups):
-        routes = []
-        for g in groups:
-            idx = [v - 1 for v in g]
-            routes.append(plan_route(planning, home, dep.cells[idx], cfg.trajectory, cfg.seed, progress=tick,
-                                     labels=("home",) + tuple(labels[v] for v in g), graph=graph))
-        return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes)
-
-    try:
-        return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
-    except EnduranceError:
-        if template.usable_endurance_s is None or dep.n_hps < 2:
+        groups, routes = zip(*(route_of(g) for g in groups))
+        try:
+            return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes)
+        except _LevelSafetyError as exc:
+            exc.deployment = dep
             raise
-    cost_m = _leg_estimates_m(pairwise_costs(graph, nodes, labels=list(labels)), nodes, planning.cell_m)
+
+    usable = template.usable_endurance_s
+    if usable is None or dep.n_hps < 2:
+        return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
+    steps = pairwise_costs(graph, nodes, labels=list(labels))
+    cost_m = _leg_estimates_m(steps, nodes, planning.cell_m)
     model = SortieModel(template.cruise_speed_m_s, template.dwell_s,
-                        _overhead_s(formation, cfg, planning, home, template), template.usable_endurance_s)
+                        _overhead_s(formation, cfg, planning, home, template), usable)
+    whole = split_sorties(cost_m, dataclasses.replace(model, budget_s=np.inf), labels=list(labels))
+    if whole.total_s <= _SINGLE_TRY * usable:      # one flight may fit: plan it before any split
+        try:
+            return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
+        except EnduranceError:
+            pass
     for _attempt in range(_SPLIT_ATTEMPTS):
         split = split_sorties(cost_m, model, labels=list(labels))
         try:
             return dep, split, fly(split.groups)
         except EnduranceError as exc:
             last = exc
-            # the flown sortie ran longer than modelled (a learnt leg longer than the exact one): tighten
-            model = dataclasses.replace(model, budget_s=model.budget_s - max(exc.excess_s, 1.0))
+            # the flown sortie ran longer than modelled: scale the budget by how much, and retry
+            k = exc.sortie if exc.sortie is not None else int(np.argmax(split.times_s))
+            flown = usable + exc.excess_s
+            budget = min(model.budget_s - 1.0, usable * split.times_s[k] / flown)
+            model = dataclasses.replace(model, budget_s=budget)
     raise last
+
+
+def _same_hps_one_level(dep: Deployment, planning: Grid, home, k0: int) -> Deployment | None:
+    """``dep`` moved onto the one-level grid when every HP hovers on layer ``k0`` and stays reachable there."""
+    cells = np.asarray(dep.cells)
+    if not np.all(cells[:, 2] == k0):
+        return None
+    flat = cells.copy()
+    flat[:, 2] = 0
+    reach = _reachable(planning, home)
+    if not np.all(reach.free[flat[:, 0], flat[:, 1], 0]):
+        return None
+    e, n, u = planning.centre(flat[:, 0], flat[:, 1], flat[:, 2])
+    if not np.allclose(np.column_stack([e, n, u]), dep.hps_m, atol=1e-6):
+        return None
+    flat.setflags(write=False)
+    return dataclasses.replace(dep, cells=flat)
 
 
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
@@ -304,18 +348,19 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
     coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
     radius = swarm_radius_m(coverage_alt, cfg.radio)
     home = _home_cell(planning, k0)
-    tick = (lambda d, t: progress("route", d, t)) if progress else None
     try:
         dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, radius, hover_alt, tick)
+                                                       home, radius, hover_alt, progress)
     except _LevelSafetyError as exc:
         if not exc.changes_level:
             raise SafetyError(str(exc)) from None
         # a head track that changes level can bring two stacked paths together: fly one level
+        first = exc.deployment
         planning = _planning_grid(site, cfg, formation, single_alt_m=hover_alt)
         home = _home_cell(planning, 0)
+        same = _same_hps_one_level(first, planning, home, k0) if first is not None else None
         dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, radius, hover_alt, tick)
+                                                       home, radius, hover_alt, progress, dep=same)
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
                      spots, sorties, split)
 
@@ -358,7 +403,9 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
                                            uav=formation.name(u), rtl=rtl)
                              for u, t in enumerate(tracks_for(track, formation)))
         except EnduranceError as exc:
-            raise EnduranceError(where + str(exc), exc.excess_s) from None
+            err = EnduranceError(where + str(exc), exc.excess_s)
+            err.sortie = k
+            raise err from None
         except SafetyError as exc:
             raise SafetyError(where + str(exc)) from None
         hps = tuple(group[v - 1] - 1 for v in route.order[1:])

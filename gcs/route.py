@@ -84,19 +84,20 @@ def _leg_seed(seed: int, leg: int) -> int:
 
 def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int,
                progress: ProgressFn | None = None, labels: tuple[str, ...] | None = None,
-               graph=None) -> Route:
+               graph=None, cost=None) -> Route:
     """Order the HPs and plan every leg of the closed tour on ``grid`` (free cubes).
 
     ``progress(done_legs, total_legs)`` is called after each leg.  Raises
     UnreachableError for an HP the free grid cannot reach, PlanningError for a
     leg Q-learning did not learn (unless ``cfg.fallback == "exact"``).  ``graph``: the
-    :func:`cube_graph` of ``grid`` when the caller has built it already.
+    :func:`cube_graph` of ``grid`` when the caller has built it already; ``cost`` the
+    :func:`pairwise_costs` of home and the HPs when it has computed them.
     """
     nodes = np.vstack([np.asarray(home_cell, dtype=np.int64).reshape(1, 3),
                        np.asarray(hp_cells, dtype=np.int64).reshape(-1, 3)])
     labels = labels or ("home",) + tuple(f"HP {i}" for i in range(1, len(nodes)))
     graph = cube_graph(grid, 6) if graph is None else graph
-    cost = pairwise_costs(graph, nodes, labels=list(labels))
+    cost = pairwise_costs(graph, nodes, labels=list(labels)) if cost is None else np.asarray(cost)
     tour = order_hps(cost, closed=True)
     order = tuple(int(v) for v in tour.order)
     hops = list(zip(order, order[1:] + (0,)))

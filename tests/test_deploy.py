@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs import deploy_methods as dm
+from gcs import hp_search as hs
 from gcs.config import DeployConfig
 from gcs.deploy import coverage_rate, coverage_sweep, select_hps, select_hps_free
 from gcs.errors import ConfigError, CoverageError, PlanningError, SiteError, UnreachableError
@@ -277,19 +278,21 @@ def test_greedy_and_exact_fly_no_useless_hp_for_a_fixed_n():
         assert dep.n_hps == 4 and dep.coverage.rate == 1.0
 
 
-def test_too_large_exact_programme_is_a_clear_error(monkeypatch):
-    monkeypatch.setattr(dm, "MAX_MILP_NONZEROS", 10)
-    with pytest.raises(PlanningError, match="too large|--hp-method greedy"):
-        select_hps_free(FOUR, 300.0, None, DeployConfig(method="exact"))
+def test_a_programme_too_large_for_the_milp_gets_the_heuristic_with_its_bound(monkeypatch):
+    monkeypatch.setattr(hs, "MILP_NONZEROS", 10)
+    dep = select_hps_free(FOUR, 300.0, None, DeployConfig(method="exact"))
+    assert dep.coverage.rate >= 0.9 and dep.search.method.startswith("greedy + local search")
+    assert dep.search.hps == dep.n_hps and 1 <= dep.search.lower_bound <= dep.n_hps
 
 
-def test_exact_time_limit_is_a_clear_error(monkeypatch):
-    class Stopped:
-        status, x, message = 1, None, "Time limit reached. "
-
-    monkeypatch.setattr(dm, "milp", lambda *a, **k: Stopped())
-    with pytest.raises(PlanningError, match=r"time limit 0.5 s.*deploy.time_limit_s.*--hp-method greedy"):
-        select_hps_free(FOUR, 300.0, None, DeployConfig(method="exact", time_limit_s=0.5))
+def test_an_expired_budget_keeps_the_heuristic_and_says_what_was_achieved():
+    users = np.random.default_rng(5).uniform(0, 2000, (60, 2))
+    dep = select_hps_free(users, 300.0, None, DeployConfig(method="exact", time_limit_s=1e-6))
+    s = dep.search
+    assert dep.coverage.rate >= 0.9 and s.hps == dep.n_hps and s.lower_bound < s.hps and not s.optimal
+    assert s.gap == pytest.approx((s.hps - s.lower_bound) / s.hps)
+    assert "1e-06 s budget ran out" in s.note and f"{s.hps} HPs serve" in s.note
+    assert f"lower bound {s.lower_bound}" in s.note
 
 
 def test_grid_without_free_cube_near_the_gus_says_so():

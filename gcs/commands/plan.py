@@ -65,6 +65,8 @@ def summary(plan, files: list[str], out: str, seconds: float) -> dict:
         "items_per_uav": items,
         "separation_m": round(plan.separation_m, 2) if plan.formation.size > 1 else None, "files": files, "seconds": round(seconds, 2),
     }
+    if getattr(dep, "search", None) is not None:
+        out_d["hp_search"] = dep.search.as_dict(timing=True)
     if len(plan.sorties) > 1:
         out_d["sorties"] = {"count": len(plan.sorties), "method": plan.split.method,
                             "flight_time_s": [round(x, 1) for x in times],
@@ -101,8 +103,15 @@ def run(args: argparse.Namespace) -> int:
         for w in site.warnings:
             print(f"warning: {w}", file=sys.stderr)
     bar.message("planning: grids, hovering points")
-    plan = make_plan(site, cfg, template, args.autopilot,
-                     progress=lambda what, done, total: bar.update(done, total, label=what))
+    def show(what: str, done: int, total: int) -> None:
+        bar.unit = "legs" if what == "route" else "steps"
+        bar.update(done, total, label=what)
+
+    plan = make_plan(site, cfg, template, args.autopilot, progress=show)
+    search = getattr(plan.deployment, "search", None)
+    if search is not None and search.note and not args.quiet and not args.json:
+        bar.close()
+        print(f"warning: {search.note}", file=sys.stderr)
     bar.message("writing")
     files = write_plan_dir(plan, args.out, site_bytes)
     bar.close()
