@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import LinkConfig, load_config
-from ..errors import LinkError, MissionFormatError
+from ..errors import InputError, LinkError, MissionFormatError
 from ..link import Link, connect, discover, load_key
 from ..mission.items import Mission
 from ..mission.waypoints import read_waypoints
@@ -78,6 +78,12 @@ def read_plan_uavs(directory: str | Path, sortie: int | None = None) -> tuple[st
     return autopilot, uavs
 
 
+def links_given(args) -> None:
+    """InputError (exit 2) unless a --connect or --map URL was given."""
+    if not args.connect and not getattr(args, "map", []):
+        raise InputError("no link given: add --connect URL (e.g. --connect tcp:127.0.0.1:5760)")
+
+
 def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link], list[Link]]:
     """Connect every --connect / --map URL and find each wanted sysid (→ its link); LinkError if one is missing."""
     key = load_key(args.signing_key)
@@ -89,8 +95,7 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
         except ValueError:
             raise MissionFormatError(f"--map {text!r}: expected SYSID=URL, e.g. 3=tcp:127.0.0.1:5780") from None
     urls = list(dict.fromkeys(list(args.connect) + list(mapped.values())))
-    if not urls:
-        raise LinkError("no link given: add --connect URL (e.g. --connect tcp:127.0.0.1:5760)")
+    links_given(args)
     links: dict[str, Link] = {}
     try:
         for url in urls:
@@ -104,13 +109,28 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
         missing = [s for s in wanted if s not in found]
         if missing:
             lk = next(iter(links.values()))
-            raise LinkError("; ".join(lk.no_answer(s, f"no HEARTBEAT within {cfg.heartbeat_timeout_s:g} s")
-                                      .replace(f" on {lk.url}", f" on {', '.join(urls)}") for s in missing))
+            why = [(s, lk.no_answer(s, f"no HEARTBEAT within {cfg.heartbeat_timeout_s:g} s")
+                    .replace(f" on {lk.url}", f" on {', '.join(urls)}").removeprefix(f"sysid {s}: ")) for s in missing]
+            raise LinkError("; ".join(fold_notes(why, len(wanted), name_all=False)))
     except BaseException:
         for lk in links.values():
             lk.close()
         raise
     return {s: found[s] for s in wanted}, list(links.values())
+
+
+def fold_notes(notes: list[tuple[int, str]], vehicles: int, name_all: bool = True) -> list[str]:
+    """``[(sysid, text), …]`` → one line per distinct text, naming the vehicles it applies to (in first-seen order)."""
+    groups: dict[str, list[int]] = {}
+    for sysid, text in notes:
+        if sysid not in groups.setdefault(text, []):
+            groups[text].append(sysid)
+    lines = []
+    for text, sysids in groups.items():
+        who = (f"all {vehicles} vehicles" if name_all and len(sysids) == vehicles > 1 else
+               f"sysid {sysids[0]}" if len(sysids) == 1 else f"sysids {', '.join(map(str, sysids))}")
+        lines.append(f"{who}: {text}")
+    return lines
 
 
 class ProgressBars:
@@ -148,3 +168,32 @@ class ProgressBars:
         with self.lock:
             if self.on:
                 self._draw()
+
+
+_AUTOPILOT_NAMES = {"ardupilot": "ArduPilot", "px4": "PX4", "generic": "a generic autopilot"}
+
+
+def check_autopilots(autopilot: str, uavs: list[PlannedUav], by_sysid: dict[int, Link]) -> None:
+    """Refuse (LinkError) any vehicle whose HEARTBEAT names another autopilot than the plan's ``--autopilot``.
+
+    The layouts differ (ArduPilot's item 0 is home, PX4 has none): a PX4-layout mission "verifies" on
+    an ArduPilot vehicle after the vehicle took its take-off for its home item.
+    """
+    wrong = []
+    for u in uavs:
+        have = by_sysid[u.sysid].vehicles[u.sysid].autopilot_name
+        if have != autopilot:
+            wrong.append(f"sysid {u.sysid}: the vehicle's HEARTBEAT says {_AUTOPILOT_NAMES.get(have, have)} but the "
+                         f"plan is for {_AUTOPILOT_NAMES.get(autopilot, autopilot)} (--autopilot {autopilot})")
+    if wrong:
+        raise LinkError("; ".join(wrong) + f" — re-plan with --autopilot {'px4' if autopilot != 'px4' else 'ardupilot'}"
+                        " or connect the right vehicles; nothing was sent")
+
+
+def link_args(args) -> list[str]:
+    """The --connect / --map flags of ``args``, as a command line to repeat them (e.g. for `gcs abort`)."""
+    out = [f"--connect {u}" for u in getattr(args, "connect", [])]
+    out += [f"--map {t}" for t in getattr(args, "map", [])]
+    if getattr(args, "signing_key", None):
+        out.append(f"--signing-key {args.signing_key}")
+    return out
