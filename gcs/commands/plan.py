@@ -65,7 +65,8 @@ def summary(plan, files: list[str], out: str, seconds: float) -> dict:
     out_d = {
         "out": out, "hps": dep.n_hps, "coverage_rate": round(dep.coverage.rate, 4),
         "covered": int(dep.coverage.covered_count), "users": int(len(plan.site.users)),
-        "radius_m": round(plan.radius_m, 1), "route_length_m": round(sum(r.length_m for r in routes), 1),
+        "radius_m": round(plan.radius_m, 1), "radius_altitude_m": plan.coverage_alt_m,
+        "coverage_model": "flown", "route_length_m": round(sum(r.length_m for r in routes), 1),
         "route_steps": sum(r.steps for r in routes), "exact_steps": sum(r.exact_steps for r in routes),
         "planner": routes[0].planner, "method": routes[0].method, "legs": leg_sources(routes),
         "flight_time_s": round(max(times), 1),
@@ -182,7 +183,8 @@ def format_summary(plan, s: dict, out: str, replaced: str) -> str:
     launch = "\n".join(f"  uav{u['sysid']} ({u['role']})  {u['lat']:.7f}, {u['lon']:.7f}  "
                        f"{_offset(u['east_m'], u['north_m'])}" for u in s["launch"])
     return (f"HPs            {s['hps']} (coverage {100 * s['coverage_rate']:.1f} %: {s['covered']}/{s['users']} "
-            f"GUs within r_s = {s['radius_m']:g} m)\n"
+            f"GUs served by the tails as flown; r_s = {s['radius_m']:g} m with the head at "
+            f"{s['radius_altitude_m']:g} m)\n"
             f"route          {s['route_length_m']:.0f} m, {s['route_steps']} grid steps "
             f"(exact optimum {s['exact_steps']}); {route_source_text(s)}\n"
             f"flight time    {s['flight_time_s'] / 60:.1f} min{' (longest sortie)' if 'sorties' in s else ''} "
