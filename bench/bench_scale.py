@@ -8,7 +8,8 @@ Sites (``gcs.scenario.paper_scenario``, seed 1, written to a temporary folder):
 * ``6 km, 3,000 GUs``: a 6 km × 6 km area, 3,000 GUs, 400 buildings;
 * ``6 km site, 300 GUs``: the issue's 6 km × 6 km site with 300 GUs (more than one battery: sorties).
 
-Each is planned with the defaults (``python -m gcs plan --area SITE --out DIR --json``) in a
+Each is planned with the defaults (``python -m gcs plan --area SITE --out DIR --json``, plus
+``--max-hps 100`` on the 6 km areas, which need more than the default 20 HPs) in a
 fresh process; the wall time (best of ``--repeat``) and the child's CPU time (user + system:
 the work itself, whatever else shares the cores) are printed with what the plan reports:
 HPs, coverage, the HP search's method, its lower bound and gap, its own time, and the sorties.
@@ -31,17 +32,17 @@ sys.path.insert(0, str(ROOT))
 
 from gcs.scenario import dumps_geojson, paper_scenario  # noqa: E402
 
-SITES = (
-    ("paper area, 1,000 GUs", dict(users=1000, seed=1)),
-    ("6 km, 3,000 GUs", dict(users=3000, seed=1, side_m=6000.0, buildings=400)),
-    ("6 km site, 300 GUs", dict(users=300, seed=1, side_m=6000.0, buildings=400)),
+SITES = (        # name, scenario, extra flags (a 6 km area needs more than the default 20 HPs)
+    ("paper area, 1,000 GUs", dict(users=1000, seed=1), ()),
+    ("6 km, 3,000 GUs", dict(users=3000, seed=1, side_m=6000.0, buildings=400), ("--max-hps", "100")),
+    ("6 km site, 300 GUs", dict(users=300, seed=1, side_m=6000.0, buildings=400), ("--max-hps", "100")),
 )
 
 
-def plan_once(site: Path, out: Path) -> tuple[float, float, dict]:
+def plan_once(site: Path, out: Path, flags=()) -> tuple[float, float, dict]:
     """(wall s, CPU s of the child, --json summary) of one fresh ``python -m gcs plan``."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    cmd = [sys.executable, "-m", "gcs", "plan", "--area", str(site), "--out", str(out), "--json"]
+    cmd = [sys.executable, "-m", "gcs", "plan", "--area", str(site), "--out", str(out), "--json", *flags]
     t0 = time.perf_counter()
     with tempfile.TemporaryFile("w+") as so, tempfile.TemporaryFile("w+") as se:
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=so, stderr=se, text=True)
@@ -63,10 +64,10 @@ def main() -> None:
     print(f"{'site':<24} {'plan wall s':>11} {'CPU s':>6} {'HPs':>4} {'coverage':>8} {'search':<26} {'bound':>5} "
           f"{'gap':>5} {'search s':>8} {'sorties':>7}")
     with tempfile.TemporaryDirectory() as tmp:
-        for name, kw in SITES:
+        for name, kw, flags in SITES:
             site = Path(tmp) / f"{name.split(',')[0].replace(' ', '_')}_{kw['users']}.geojson"
             site.write_text(dumps_geojson(paper_scenario(**kw)))
-            runs = [plan_once(site, Path(tmp) / f"out{i}") for i in range(args.repeat)]
+            runs = [plan_once(site, Path(tmp) / f"out{i}", flags) for i in range(args.repeat)]
             wall, cpu, s = min(runs, key=lambda r: r[0])
             h = s.get("hp_search", {})
             sorties = s.get("sorties", {}).get("count", 1)
