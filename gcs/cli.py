@@ -35,6 +35,7 @@ COMMANDS = {
     "upload": "upload a plan to its vehicles, read it back and verify it",
     "download": "read a vehicle's mission into a .waypoints file",
     "fly": "fly an uploaded plan: check, wait until ready, arm, start, follow until landed",
+    "abort": "stop a flight: hold (default), land or rtl, every vehicle at once",
 }
 
 EXIT_OK, EXIT_RUNTIME, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
