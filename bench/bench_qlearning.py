@@ -1,20 +1,24 @@
-"""Benchmark of the QLUTP learner (Algorithm 2): Q-updates per second and time to train a tour.
+"""Benchmark of the QLUTP learners (Algorithm 2): how often each learns the optimum, how fast, how soon.
 
-    python bench/bench_qlearning.py              # updates/s, paper scenario, 6 km site
-    python bench/bench_qlearning.py --ablation   # what each QLUTP* choice does (20 seeds)
-    python bench/bench_qlearning.py --episodes 1000 --seeds 5   # the paper's methods with a larger budget
+    python bench/bench_qlearning.py                 # every method on Fig. 4, Fig. 5 and the trap
+    python bench/bench_qlearning.py --ablation      # what each QLUTP* choice does
+    python bench/bench_qlearning.py --seeds 5 --json bench/results/qlearning.json
 
-Figures printed:
-  * Q-updates per second of the compiled loop (paper's Q-learning, long episodes);
-  * time to train all 7 legs (home → 6 HPs → home) of the paper scenario
-    (2 km × 2 km, Δl = 20 m, 4 layers) with 40 episodes, per method, and what each reaches;
-  * time and memory to train a 6 km × 6 km site at Δl = 20 m with 12 HPs (13 legs, qlutp*);
-  * with --ablation: legs reached / optimal for QLUTP* with one choice changed at a time.
+Figures printed, per method, with the paper's 40-episode budget:
+  * on the Fig. 4 instances (paper scenario, 20 seeds × 7 legs, 6 K-means HPs), on the Fig. 5
+    instances (20 seeds × N = 4, 6, 8 HPs at 160 m) and on the U-trap site
+    (:mod:`gcs.experiments.trap`): legs whose greedy path is the exact optimum, seeds whose
+    whole tour is, and the distribution of the first training episode that walked the optimum;
+  * Q-updates per second of the compiled loops (whole ``train_leg`` calls, tables included);
+  * time and memory to train a 6 km × 6 km site at Δl = 20 m with 12 HPs (13 legs, qlutp*).
+With ``--json FILE`` the figures are also written there; ``docs/readme_tables.py`` renders the
+README's tables from that file.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
 import sys
 import time
@@ -24,77 +28,139 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _results import write_json  # noqa: E402
 
 from gcs.config import TrajectoryConfig  # noqa: E402
+from gcs.errors import UnreachableError  # noqa: E402
+from gcs.experiments import trajectory as tr5  # noqa: E402
 from gcs.experiments.convergence import leg_seed, paper_legs, train_scenario  # noqa: E402
+from gcs.experiments.trap import trap_scenario  # noqa: E402
 from gcs.trajectory.qlearning import METHODS, train_leg  # noqa: E402
 
 ABLATION = (
     ("qlutp* (defaults)", {}),
-    ("  gamma 0.6 (paper's)", {"star_gamma": 0.6}),
-    ("  gamma 0.99", {"star_gamma": 0.99}),
-    ("  potential manhattan", {"star_potential": "manhattan"}),
-    ("  potential manhattan, 1000 episodes", {"star_potential": "manhattan", "episodes": 1000}),
-    ("  no shaping", {"star_potential": "none"}),
-    ("  no lookahead", {"star_lookahead": False}),
-    ("  ties at random", {"star_ties": "random"}),
-    ("  no masking", {"star_mask": False}),
-    ("  alpha 0.6 (paper's)", {"star_alpha": 0.6}),
-    ("  no replay", {"star_replay": 0}),
-    ("  potential manhattan, no replay", {"star_potential": "manhattan", "star_replay": 0}),
-    ("  no shaping, no replay", {"star_potential": "none", "star_replay": 0}),
-    ("  epsilon* 0.1", {"star_epsilon": 0.1}),
-    ("  1 episode", {"episodes": 1}),
+    ("Euclidean instead of Manhattan initial values", {"star_potential": "euclidean"}),
+    ("Q0 = 0 (no potential; ties still by Manhattan)", {"star_potential": "none"}),
+    ("no prioritised sweeping (one backup per real step)", {"star_planning": 0}),
+    ("sweeping capped at 60 backups per step", {"star_planning": 60}),
+    ("ties at random", {"star_ties": "random"}),
+    ("epsilon*(0) = 0.1", {"star_epsilon": 0.1}),
+    ("gamma 0.6 (paper's)", {"star_gamma": 0.6}),
+    ("gamma 0.99", {"star_gamma": 0.99}),
+    ("alpha 0.6 (paper's)", {"star_alpha": 0.6}),
 )
 
 
-def summarise(method: str, cfg: TrajectoryConfig, seeds: int) -> tuple[str, float]:
-    """Legs reached / optimal, seeds with every leg optimal, mean excess steps of reached legs."""
-    legs = reached = optimal = all_opt = 0
-    excess: list[int] = []
-    dt = 0.0
+@dataclasses.dataclass
+class Tally:
+    """Legs / tours optimal, first-optimal episodes, updates and time of one method on one instance set."""
+
+    legs: int = 0
+    legs_optimal: int = 0
+    tours: int = 0
+    tours_optimal: int = 0
+    first: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    updates: int = 0
+    seconds: float = 0.0
+
+    def add_tour(self, results) -> None:
+        ok = True
+        for r in results:
+            good = bool(r.reached and r.excess_steps == 0)
+            self.legs += 1
+            self.legs_optimal += good
+            ok &= good
+            self.first[r.first_optimal_episode if r.first_optimal_episode is not None else "never"] += 1
+            self.updates += r.updates
+        self.tours += 1
+        self.tours_optimal += ok
+
+    def as_dict(self) -> dict:
+        eps = sorted(k for k in self.first if k != "never")
+        dist = {str(k): self.first[k] for k in eps}
+        if self.first.get("never"):
+            dist["never"] = self.first["never"]
+        reached = [k for k in eps for _ in range(self.first[k])]
+        return {"legs": self.legs, "legs_optimal": self.legs_optimal, "tours": self.tours,
+                "tours_optimal": self.tours_optimal, "first_optimal_episode": dist,
+                "first_optimal_median": float(np.median(reached)) if reached else None,
+                "first_optimal_max": max(eps) if eps else None,
+                "updates_per_s": self.updates / self.seconds if self.seconds > 0 else None}
+
+
+def _timed(tally: Tally, fn):
+    t0 = time.perf_counter()
+    res = fn()
+    tally.seconds += time.perf_counter() - t0
+    tally.add_tour(res)
+
+
+def fig4(method: str, cfg: TrajectoryConfig, seeds: int) -> Tally:
+    t = Tally()
     for seed in range(seeds):
         scn = paper_legs(seed)
-        t0 = time.perf_counter()
-        res = train_scenario(scn, cfg, method, seed)
-        dt += time.perf_counter() - t0
-        legs += len(res)
-        ok = True
-        for r in res:
-            reached += r.reached
-            if r.reached:
-                excess.append(r.excess_steps)
-                optimal += r.excess_steps == 0
-            ok &= r.reached and r.excess_steps == 0
-        all_opt += ok
-    mean_excess = f"{np.mean(excess):.2f}" if excess else "n/a"
-    return (f"reached {reached:3d}/{legs}  optimal {optimal:3d}/{legs}  seeds all-optimal {all_opt:2d}/{seeds}  "
-            f"mean excess steps {mean_excess}"), dt
+        _timed(t, lambda: train_scenario(scn, cfg, method, seed))
+    return t
 
 
-def bench_updates() -> None:
-    scn = paper_legs(0)
-    a, b = max(scn.legs, key=lambda leg: abs(np.subtract(leg[0], leg[1])).sum())
-    train_leg(scn.grid, a, b, TrajectoryConfig(episodes=1), "qlearning", 0)  # compile / load the cache
-    print(f"leg {a} -> {b} of the paper scenario (seed 0):")
-    for method, episodes in (("qlearning", 400), ("qlutp", 400), ("qlutp*", 40)):
-        t0 = time.perf_counter()
-        r = train_leg(scn.grid, a, b, TrajectoryConfig(episodes=episodes), method, 1)
-        dt = time.perf_counter() - t0
-        print(f"  Q-updates/s {method:9s}: {r.updates / dt / 1e6:5.1f} M/s  ({r.updates:,} updates, {episodes} episodes, "
-              f"{dt * 1e3:.1f} ms for the whole train_leg call incl. tables, BFS and rollout)")
+def fig5(method: str, cfg: TrajectoryConfig, seeds: int, hps_sets=tr5.HPS_SETS) -> Tally:
+    t = Tally()
+    for n in hps_sets:
+        for seed in range(seeds):
+            try:
+                p = tr5.paper_tour(seed, n)
+            except UnreachableError:
+                continue
+            _timed(t, lambda: [train_leg(p.grid, p.nodes[a], p.nodes[b], cfg, method, tr5.leg_seed(seed, n, i))
+                               for i, (a, b) in enumerate(p.legs)])
+    return t
 
 
-def bench_paper(seeds: int, episodes: int) -> None:
-    cfg = TrajectoryConfig(episodes=episodes)
-    shape = "x".join(map(str, paper_legs(0).grid.shape))
-    print(f"\npaper scenario (2 km x 2 km, {shape} cubes, 7 legs), {cfg.episodes} episodes, {seeds} seeds:")
-    for method in METHODS:
-        text, dt = summarise(method, cfg, seeds)
-        print(f"  {method:9s} {text}   training time per tour {dt / seeds:.3f} s", flush=True)
+def trap(method: str, cfg: TrajectoryConfig, seeds: int) -> Tally:
+    t = Tally()
+    scn = trap_scenario()
+    for seed in range(seeds):
+        _timed(t, lambda: train_scenario(scn, cfg, method, seed))
+    return t
 
 
-def bench_large() -> None:
+INSTANCES = (("fig4", fig4), ("fig5", fig5), ("trap", trap))
+
+
+def line(name: str, d: dict) -> str:
+    dist = " ".join(f"{k}:{v}" for k, v in d["first_optimal_episode"].items())
+    ups = f"{d['updates_per_s'] / 1e6:5.2f} M/s" if d["updates_per_s"] else "n/a"
+    return (f"  {name:14s} legs optimal {d['legs_optimal']:4d}/{d['legs']:<4d} tours optimal "
+            f"{d['tours_optimal']:3d}/{d['tours']:<3d} updates {ups}   first optimal episode: {dist}")
+
+
+def bench_methods(seeds: int, cfg: TrajectoryConfig) -> dict:
+    out: dict = {}
+    for inst, fn in INSTANCES:
+        print(f"\n{inst} instances, {cfg.episodes} episodes, {seeds} seeds:", flush=True)
+        out[inst] = {}
+        for method in METHODS:
+            d = fn(method, cfg, seeds).as_dict()
+            out[inst][method] = d
+            print(line(method, d), flush=True)
+    return out
+
+
+def bench_ablation(seeds: int) -> dict:
+    out: dict = {}
+    for name, change in ABLATION:
+        cfg = dataclasses.replace(TrajectoryConfig(), **change)
+        row = {inst: fn("qlutp*", cfg, seeds).as_dict() for inst, fn in INSTANCES}
+        out[name] = row
+        print(f"  {name:52s} " + "  ".join(
+            f"{inst} legs {d['legs_optimal']}/{d['legs']} tours {d['tours_optimal']}/{d['tours']}"
+            for inst, d in row.items()), flush=True)
+    return out
+
+
+def bench_large() -> dict:
     cfg = TrajectoryConfig()
     scn = paper_legs(0, users=150, n_hps=12, side_m=6000.0, buildings=400)
     n_cubes = int(np.prod(scn.grid.shape))
@@ -105,26 +171,29 @@ def bench_large() -> None:
     _cur, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     ok = sum(r.reached and r.excess_steps == 0 for r in res)
+    d = {"shape": list(scn.grid.shape), "legs": len(res), "legs_optimal": ok, "seconds": dt,
+         "peak_mib": peak / 2**20, "longest_leg": max(r.optimal_steps for r in res)}
     print(f"\n6 km x 6 km site, {scn.grid.shape} = {n_cubes:,} cubes, 12 HPs, {len(res)} legs, qlutp*: "
-          f"{dt:.2f} s, {ok}/{len(res)} legs optimal, longest leg {max(r.optimal_steps for r in res)} steps; "
-          f"peak numpy memory {peak / 2**20:.1f} MiB (tracemalloc; Q-table {n_cubes * 48 / 2**20:.1f} MiB)")
+          f"{dt:.2f} s, {ok}/{len(res)} legs optimal, longest leg {d['longest_leg']} steps; "
+          f"peak numpy memory {d['peak_mib']:.1f} MiB (tracemalloc)")
+    return d
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--ablation", action="store_true", help="print the QLUTP* ablation table")
+    ap.add_argument("--ablation", action="store_true", help="also print the QLUTP* ablation table")
     ap.add_argument("--seeds", type=int, default=20, help="scenario seeds (default 20)")
-    ap.add_argument("--episodes", type=int, default=40, help="episode budget of the paper-scenario table (default 40)")
+    ap.add_argument("--episodes", type=int, default=40, help="episode budget (default 40, the paper's)")
+    ap.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the figures as JSON")
     args = ap.parse_args()
+    train_leg(trap_scenario().grid, (4, 15, 0), (34, 15, 1), TrajectoryConfig(episodes=1), "qlutp*", 0)  # compile
+    result = {"seeds": args.seeds, "episodes": args.episodes,
+              "methods": bench_methods(args.seeds, TrajectoryConfig(episodes=args.episodes))}
     if args.ablation:
-        print(f"QLUTP* ablation on the paper scenario, 40 episodes unless stated, {args.seeds} seeds x 7 legs:")
-        for name, change in ABLATION:
-            text, dt = summarise("qlutp*", dataclasses.replace(TrajectoryConfig(), **change), args.seeds)
-            print(f"  {name:38s} {text}  ({dt:.1f} s)", flush=True)
-        return 0
-    bench_updates()
-    bench_paper(args.seeds, args.episodes)
-    bench_large()
+        print(f"\nQLUTP* ablation, {args.seeds} seeds, 40 episodes:")
+        result["ablation"] = bench_ablation(args.seeds)
+    result["large"] = bench_large()
+    write_json(args.json, result)
     return 0
 
 

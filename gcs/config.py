@@ -99,11 +99,14 @@ class TrajectoryConfig:
 
     ``alpha``, ``gamma`` and the ε fields drive the paper's methods ("qlearning":
     constant ε; "qlutp": ε(ep) = max(ε_min, ε_start·decay^ep)).  The ``star_*``
-    fields drive our convergent variant "qlutp*" (see gcs/trajectory/qlearning.py).
+    fields drive our variant "qlutp*", which learns only from its own transitions
+    (see gcs/trajectory/qlearning.py); "qlutp-oracle" is the ablation handed the
+    exact distance field (fixed settings, never the default).
     """
 
     planner: str = _spec("qlutp", choices=("qlutp", "exact"), doc="route planner")
-    method: str = _spec("qlutp*", choices=("qlearning", "qlutp", "qlutp*"), doc="Q-learning variant")
+    method: str = _spec("qlutp*", choices=("qlearning", "qlutp", "qlutp*", "qlutp-oracle"),
+                        doc="Q-learning variant")
     alpha: float = _spec(0.6, lo=0.0, hi=1.0, lo_open=True, doc="α: learning rate")
     gamma: float = _spec(0.6, lo=0.0, hi=1.0, doc="γ: discount factor")
     episodes: int = _spec(40, lo=1, hi=10000000, doc="episode budget per leg")
@@ -116,11 +119,11 @@ class TrajectoryConfig:
     star_alpha: float = _spec(1.0, lo=0.0, hi=1.0, lo_open=True, doc="α of qlutp* (1 suits deterministic moves)")
     star_gamma: float = _spec(0.999, lo=0.0, hi=1.0, doc="γ of qlutp* (safe: γ^d stays resolvable)")
     star_epsilon: float = _spec(0.0, lo=0.0, hi=1.0, doc="ε*(0) of qlutp*, decays like ε(ep)")
-    star_potential: str = _spec("bfs", choices=("bfs", "manhattan", "none"),
-                                doc="shaping potential of qlutp*: exact BFS distance, Manhattan, or none")
-    star_replay: int = _spec(1, lo=0, hi=1000, doc="qlutp*: backward sweeps over each episode's cubes (Dyna-style)")
-    star_mask: bool = _spec(True, doc="qlutp*: never choose a move into an obstacle or out of the grid")
-    star_lookahead: bool = _spec(True, doc="qlutp*: back up all 6 moves of the current cube before each move")
+    star_potential: str = _spec("manhattan", choices=("manhattan", "euclidean", "none"),
+                                doc="qlutp*: obstacle-blind distance its initial Q values are optimistic from")
+    star_planning: int = _spec(100000, lo=0, hi=10**9,
+                               doc="qlutp*: prioritised-sweeping backups on its learnt model per real step "
+                                   "(0: none)")
     star_ties: str = _spec("heuristic", choices=("heuristic", "random"),
                            doc="qlutp*: break ties of max Q towards the cube nearest the HP, or at random")
     fallback: str = _spec("none", choices=("none", "exact"), doc="what to do when a leg is not learnt")

@@ -67,3 +67,7 @@ class UploadError(LinkError):
 
 class VerifyError(LinkError):
     """A vehicle does not hold the mission it should."""
+
+
+class ClusterError(GcsError):
+    """A Dask cluster an experiment was sent to could not be reached or failed."""

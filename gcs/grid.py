@@ -207,10 +207,15 @@ def _check_memory(shape, lx: float, ly: float, grid_cfg: GridConfig) -> None:
 # ---------------------------------------------------------------- occupancy, eq. (2)
 
 def _dilate(footprints: np.ndarray, clearance_m: float) -> np.ndarray:
-    """Footprints grown by ``clearance_m`` (m), circumscribing the exact rounded offset."""
+    """Footprints grown by ``clearance_m`` (m), circumscribing the exact rounded offset.
+
+    GEOS draws a corner's arc with round(turn / quantum) chords, quantum = π/(2·quad_segs),
+    so one chord may span up to 1.5 quanta and sag to cos(3π/(8·quad_segs)) of the radius
+    (0.9892 at 8; a 16.75° turn).  Buffering by clearance / cos(3π/(8·quad_segs)) keeps every
+    point of the grown outline at least the clearance away (property test in test_grid.py)."""
     if clearance_m <= 0:
         return footprints
-    d = clearance_m / math.cos(math.pi / (4 * _QUAD_SEGS))
+    d = clearance_m / math.cos(3.0 * math.pi / (8 * _QUAD_SEGS))
     grown = shapely.buffer(footprints, d, quad_segs=_QUAD_SEGS)
     # GEOS may return an empty shape for a vanishing distance: keep the footprint then
     return np.where(shapely.is_empty(grown), footprints, grown)

@@ -3,17 +3,27 @@
 from __future__ import annotations
 
 import sys
+import time
 from typing import TextIO
 
 
+def _duration(s: float) -> str:
+    s = int(round(s))
+    return f"{s // 3600}h{s // 60 % 60:02d}m" if s >= 3600 else (f"{s // 60}m{s % 60:02d}s" if s >= 60 else f"{s}s")
+
+
 class ProgressBar:
-    """``label [#####.....] done/total unit`` redrawn in place on stderr."""
+    """``label [#####.....] done/total unit`` redrawn in place on stderr; with ``eta`` the
+    estimated time left (elapsed time per step done × steps left) follows."""
 
     def __init__(self, label: str, total: int = 0, unit: str = "", *, quiet: bool = False,
-                 stream: TextIO | None = None, width: int = 30):
+                 stream: TextIO | None = None, width: int = 30, eta: bool = False,
+                 clock=time.monotonic):
         self.stream = stream or sys.stderr
         self.enabled = not quiet and self.stream.isatty()
         self.label, self.total, self.unit, self.width, self.done = label, total, unit, width, 0
+        self.eta, self._clock = eta, clock
+        self._t0 = clock()
         self._drawn = False
 
     def update(self, done: int, total: int | None = None, label: str | None = None) -> None:
@@ -23,8 +33,11 @@ class ProgressBar:
         self.label = self.label if label is None else label
         if self.enabled:
             fill = self.width * min(done, self.total) // max(self.total, 1)
-            self.stream.write(f"\r\033[K{self.label} [{'#' * fill}{'.' * (self.width - fill)}] "
-                              f"{done}/{self.total} {self.unit}".rstrip())
+            left = ""
+            if self.eta and 0 < done < self.total:
+                left = f", ETA {_duration((self._clock() - self._t0) / done * (self.total - done))}"
+            self.stream.write((f"\r\033[K{self.label} [{'#' * fill}{'.' * (self.width - fill)}] "
+                               f"{done}/{self.total} {self.unit}").rstrip() + left)
             self.stream.flush()
             self._drawn = True
 

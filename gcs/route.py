@@ -42,15 +42,22 @@ class RouteLeg:
     goal: int
     cells: np.ndarray            # (T, 3) int grid path flown, both ends included
     exact_steps: int             # exact 6-connected optimum, grid steps
-    learned_steps: int | None    # grid steps of the Q-learnt greedy path (None: exact planner)
+    learned_steps: int | None    # grid steps of the Q-learnt greedy path; None unless source == "learnt"
     reached: bool                # the learnt path reached the goal (always True for exact)
     fallback: bool               # the exact path replaced a leg Q-learning did not learn
     points_m: np.ndarray         # (K, 3) smoothed polyline, local east/north/up metres
     length_m: float              # flown length of the smoothed leg
+    first_optimal_episode: int | None = None   # learnt legs: first training episode that walked the optimum
 
     @property
     def steps(self) -> int:
         return int(len(self.cells) - 1)
+
+    @property
+    def source(self) -> str:
+        """Provenance of the flown grid path: ``learnt`` (the Q-learnt greedy path), ``exact``
+        (``--planner exact``) or ``fallback`` (the exact path replacing a leg not learnt)."""
+        return "fallback" if self.fallback else ("learnt" if self.learned_steps is not None else "exact")
 
 
 @dataclass(frozen=True)
@@ -101,10 +108,11 @@ def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int
     legs: list[RouteLeg] = []
     for n, (a, b) in enumerate(hops):
         exact = shortest_path(graph, nodes[a], nodes[b], labels=(labels[a], labels[b]))
-        learned_steps, reached, fallback, cells = None, True, False, exact
+        learned_steps, reached, fallback, cells, first_opt = None, True, False, exact, None
         if cfg.planner == "qlutp":
             res = train_leg(grid, nodes[a], nodes[b], cfg, cfg.method, _leg_seed(seed, n))
             learned_steps, reached = (res.steps if res.reached else None), res.reached
+            first_opt = res.first_optimal_episode if res.reached else None
             if res.reached:
                 cells = res.path
             elif cfg.fallback == "exact":
@@ -116,7 +124,7 @@ def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int
                     "raise --episodes, use --planner exact, or allow --fallback exact")
         pts = smooth_path(grid, cells)
         legs.append(RouteLeg(a, b, _ro(cells), int(len(exact) - 1), learned_steps, bool(reached), fallback,
-                             _ro(pts), polyline_length_m(pts)))
+                             _ro(pts), polyline_length_m(pts), first_opt))
         if progress is not None:
             progress(n + 1, len(hops))
     poly = [legs[0].points_m[:1]] + [leg.points_m[1:] for leg in legs]

@@ -37,6 +37,18 @@ def _lonlat(plan, pts) -> list[list[float]]:
     return np.column_stack(cols).tolist()
 
 
+def _leg_entry(leg) -> dict:
+    """One leg of the route: its provenance (``source``: learnt / exact / fallback); ``learned_steps``
+    and ``first_optimal_episode`` only for a learnt leg."""
+    out = {"from": leg.start, "to": leg.goal, "source": leg.source, "steps": leg.steps,
+           "exact_steps": leg.exact_steps}
+    if leg.source == "learnt":
+        out["learned_steps"] = leg.learned_steps
+        out["first_optimal_episode"] = leg.first_optimal_episode
+    out.update({"fallback": leg.fallback, "length_m": _r(leg.length_m)})
+    return out
+
+
 def manifest(plan) -> dict:
     """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning)."""
     f, dep, route, cfg = plan.formation, plan.deployment, plan.route, plan.config
@@ -51,9 +63,7 @@ def manifest(plan) -> dict:
                      "offset_m": {"east": _r(e), "north": _r(n), "up": _r(up)},
                      "launch": {"lat": _r(lat, 8), "lon": _r(lon, 8)},
                      "cruise_alt_m": _r(route.polyline_m[0, 2] + up), "items": len(m.items)})
-    legs = [{"from": leg.start, "to": leg.goal, "steps": leg.steps, "exact_steps": leg.exact_steps,
-             "learned_steps": leg.learned_steps, "fallback": leg.fallback, "length_m": _r(leg.length_m)}
-            for leg in route.legs]
+    legs = [_leg_entry(leg) for leg in route.legs]
     return {
         "format": MANIFEST_FORMAT,
         "generator": f"gcs {__version__}",

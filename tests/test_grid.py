@@ -99,8 +99,8 @@ def test_corner_clearance_is_a_circle_not_a_square():
     a = 10 / math.sqrt(2)        # obstacle corner at exactly 10 m diagonally from cell (4, 4)'s corner
     touching = build_grid(make_site(obstacles=[(box(100 + a, 100 + a, 160, 160), 300.0)]), CFG)
     assert touching.blocked[4, 4].all()
-    beyond = build_grid(make_site(obstacles=[(box(100 + 1.01 * a, 100 + 1.01 * a, 160, 160), 300.0)]), CFG)
-    assert not beyond.blocked[4, 4].any()                # 10.1 m: outside the clearance circle
+    beyond = build_grid(make_site(obstacles=[(box(100 + 1.02 * a, 100 + 1.02 * a, 160, 160), 300.0)]), CFG)
+    assert not beyond.blocked[4, 4].any()                # 10.2 m: outside the circumscribed arc (≤ 10.11 m)
     assert beyond.blocked[4, 5].all() and beyond.blocked[5, 4].all()
 
 
@@ -214,3 +214,37 @@ def test_refusal_happens_before_allocating_a_huge_grid():
     assert grid_dimensions(site, cfg) == (2_000_000, 2_000_000, 121)
     with pytest.raises(GridTooLargeError, match="2000000 x 2000000 x 121"):
         build_grid(site, cfg)
+
+
+def _least_clearance(footprint, grown) -> float:
+    """The smallest distance from the grown outline (sampled every 2 cm) to the footprint."""
+    rings = [grown.exterior, *grown.interiors] if grown.geom_type == "Polygon" else \
+        [r for g in grown.geoms for r in (g.exterior, *g.interiors)]
+    pts = np.vstack([np.asarray(shapely.segmentize(r, 0.02).coords) for r in rings])
+    return float(shapely.distance(shapely.points(pts), footprint).min())
+
+
+def test_dilation_keeps_the_clearance_at_every_corner_angle():
+    from gcs.grid import _dilate
+
+    d = 10.0
+    for deg in np.arange(0.5, 180.0, 0.25):         # wedge apex angles: corner turns of 0.5° … 179.5°
+        t = math.radians(deg) / 2
+        wedge = Polygon([(0, 0), (100 * math.cos(t), 100 * math.sin(t)), (100 * math.cos(t), -100 * math.sin(t))])
+        grown = _dilate(np.array([wedge], dtype=object), d)[0]
+        assert _least_clearance(wedge, grown) >= d * (1 - 1e-9), f"apex {deg}°"
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 2 * math.pi), st.floats(5, 60)), min_size=3, max_size=9),
+       st.floats(0.5, 30.0))
+def test_dilation_of_any_star_shaped_footprint_is_at_least_the_clearance_away(polar, clearance):
+    from gcs.grid import _dilate
+
+    polar = sorted(polar)
+    ring = [(r * math.cos(a), r * math.sin(a)) for a, r in polar]
+    footprint = shapely.make_valid(Polygon(ring))
+    if footprint.is_empty or footprint.area < 1.0 or footprint.geom_type not in ("Polygon", "MultiPolygon"):
+        return
+    grown = _dilate(np.array([footprint], dtype=object), clearance)[0]
+    assert _least_clearance(footprint, grown) >= clearance * (1 - 1e-9)

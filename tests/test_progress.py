@@ -27,3 +27,15 @@ def test_bar_is_silent_when_quiet_or_not_a_terminal():
         bar.message("hello")
         bar.close()
         assert stream.getvalue() == ""
+
+
+def test_bar_estimates_the_time_left_from_the_pace_so_far():
+    now = [100.0]
+    out = _Tty()
+    bar = ProgressBar("sweep", 10, "tasks", stream=out, width=4, eta=True, clock=lambda: now[0])
+    now[0] += 30.0
+    bar.tick()
+    bar.tick()                         # 2 tasks in 30 s → 8 more take 2 min
+    assert out.getvalue().endswith("sweep [....] 2/10 tasks, ETA 2m00s")
+    bar.update(10)
+    assert out.getvalue().endswith("10/10 tasks")

@@ -66,6 +66,7 @@ def test_epsilon_schedules():
     assert eps[:3] == pytest.approx([0.5, 0.45, 0.405])
     assert np.all(np.diff(eps) <= 0) and eps[-1] == pytest.approx(0.01)     # floor ε_min reached
     assert np.all(epsilon_schedule("qlutp*", CFG) == 0.0)
+    assert np.all(epsilon_schedule("qlutp-oracle", CFG) == 0.0)
     star = epsilon_schedule("qlutp*", dataclasses.replace(CFG, star_epsilon=0.2), 3)
     assert star == pytest.approx([0.2, 0.18, 0.162])
     with pytest.raises(ConfigError, match="method"):
@@ -79,13 +80,16 @@ def test_potential_is_the_value_of_a_straight_run():
     assert potential(np.array([0, 1, 4]), 1.0, 20.0) == pytest.approx([0.0, 100.0, 94.0])
 
 
-def test_qlutp_star_finds_the_bfs_optimum_on_a_maze():
+def test_qlutp_star_learns_the_bfs_optimum_of_a_maze_it_first_wanders_in():
     grid = maze()
     for start, goal in [((0, 0, 0), (11, 0, 0)), ((0, 11, 0), (10, 5, 0)), ((1, 3, 1), (7, 7, 0))]:
         res = train_leg(grid, start, goal, CFG, "qlutp*", seed=0)
         assert res.reached and not res.collided
         assert res.optimal_steps == bfs_steps(grid, start, goal) > 0
         assert res.steps == res.optimal_steps and res.excess_steps == 0
+        assert res.steps_per_episode[0] > res.optimal_steps      # it did not know the walls
+        assert res.steps_per_episode[-1] == res.optimal_steps
+        assert 1 < res.first_optimal_episode <= CFG.episodes
         assert_valid_path(grid, res.path, start, goal)
 
 
@@ -105,6 +109,7 @@ def test_qlutp_star_is_optimal_beyond_the_reach_of_gamma_0_6():
     assert bfs_steps(grid, start, goal) == 127
     res = train_leg(grid, start, goal, CFG, "qlutp*", seed=0)
     assert res.reached and res.steps == 127
+    assert res.steps_per_episode[0] > 127
     assert_valid_path(grid, res.path, start, goal)
     # the same learner with the paper's γ: the advantage 0.6^d drowns in float64 rounding
     short = train_leg(grid, start, goal, dataclasses.replace(CFG, star_gamma=0.6), "qlutp*", seed=0)
@@ -114,11 +119,43 @@ def test_qlutp_star_is_optimal_beyond_the_reach_of_gamma_0_6():
         assert not train_leg(grid, start, goal, CFG, method, seed=0).reached
 
 
-def test_qlutp_star_with_manhattan_potential_learns_the_maze_with_more_episodes():
-    cfg = dataclasses.replace(CFG, star_potential="manhattan", episodes=300)
-    res = train_leg(maze(), (0, 0, 0), (11, 0, 0), cfg, "qlutp*", seed=0)
-    assert res.reached and res.steps == bfs_steps(maze(), (0, 0, 0), (11, 0, 0))
-    assert res.steps_per_episode[0] > res.steps    # it really had to learn the detours
+def test_on_the_u_trap_qlutp_star_first_falls_in_then_flies_the_optimum():
+    from gcs.experiments.trap import trap_scenario
+
+    scn = trap_scenario()
+    for start, goal in scn.legs:
+        optimum = bfs_steps(scn.grid, start, goal)
+        res = train_leg(scn.grid, start, goal, CFG, "qlutp*", seed=0)
+        assert res.steps_per_episode[0] > optimum                 # it ran into the pocket
+        assert res.steps_per_episode[-1] == optimum               # ... and learnt its way round
+        assert res.reached and res.steps == optimum
+        assert_valid_path(scn.grid, res.path, start, goal)
+        # handed the exact distance field, the oracle ablation is optimal from its first episode
+        oracle = train_leg(scn.grid, start, goal, CFG, "qlutp-oracle", seed=0)
+        assert oracle.first_optimal_episode == 1
+
+
+def test_qlutp_star_learns_nothing_from_cubes_it_never_touched():
+    """Block every free cube the learner never stood on nor bumped into: its record is unchanged.
+
+    A learner handed a distance field, an exact path or a free-cube mask would see the change."""
+    from gcs.experiments.trap import trap_scenario
+
+    scn = trap_scenario()
+    (start, goal), grid = scn.legs[0], scn.grid
+    res = train_leg(grid, start, goal, CFG, "qlutp*", seed=0)
+    touched = np.zeros(grid.blocked.size, dtype=bool)
+    touched[res.experienced] = True
+    blocked = grid.blocked.ravel() | ~touched
+    assert blocked.sum() > grid.blocked.sum() + 100           # many cubes change ...
+    other = make_grid(blocked.reshape(grid.shape))
+    assert bfs_steps(other, start, goal) == res.optimal_steps  # ... but the optimum survives (it was flown)
+    again = train_leg(other, start, goal, CFG, "qlutp*", seed=0)
+    assert np.array_equal(again.steps_per_episode, res.steps_per_episode)
+    assert np.array_equal(again.path, res.path) and again.updates == res.updates
+    oracle_a = train_leg(grid, start, goal, CFG, "qlutp-oracle", seed=0)
+    oracle_b = train_leg(other, start, goal, CFG, "qlutp-oracle", seed=0)
+    assert oracle_a.updates != oracle_b.updates                 # the oracle does see the map
 
 
 def test_rollout_check_flags_a_policy_that_does_not_reach():
@@ -187,7 +224,12 @@ def test_convergence_experiment_writes_csv_and_png(tmp_path):
     with open(tmp_path / "convergence.csv", newline="") as f:
         rows = list(csv.reader(f))
     assert rows[0] == ["method", "seed", "leg", "episode", "steps"]
-    assert {r[0] for r in rows[1:]} == {"qlearning", "qlutp", "qlutp*"}
-    assert len(rows) == 1 + 3 * 7 * 2 and all(int(r[4]) > 0 for r in rows[1:])
+    assert {r[0] for r in rows[1:]} == {"exact", "qlearning", "qlutp", "qlutp*"}
+    assert len(rows) == 1 + 7 + 3 * 7 * 2 and all(int(r[4]) > 0 for r in rows[1:])
+    exact = {int(r[2]): int(r[4]) for r in rows[1:] if r[0] == "exact"}
+    assert sorted(exact) == list(range(7)) and all(r[3] == "0" for r in rows[1:] if r[0] == "exact")
+    assert {r[3] for r in rows[1:] if r[0] != "exact"} == {"1", "2"}
+    # no learnt episode is shorter than the optimum it is checked against
+    assert all(int(r[4]) >= exact[int(r[2])] for r in rows[1:] if r[0] != "exact")
     assert (tmp_path / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["convergence.csv", "convergence.png"]

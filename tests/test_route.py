@@ -27,15 +27,25 @@ WALL = [(10, 12, 0, 15)]   # a wall with a gap at the north end
 HPS = np.array([[25, 3, 0], [25, 17, 0], [3, 17, 0]])
 
 
-def test_qlutp_star_route_equals_the_exact_optimum_leg_by_leg():
+def test_qlutp_star_route_learns_the_exact_optimum_leg_by_leg():
     g = _grid(walls=WALL)
     r = plan_route(g, (2, 2, 0), HPS, TrajectoryConfig(), seed=0)
     assert r.order[0] == 0 and sorted(r.order) == [0, 1, 2, 3]
     assert len(r.legs) == 4 and r.legs[-1].goal == 0          # closed tour back home
     for leg in r.legs:
-        assert leg.reached and not leg.fallback
+        assert leg.reached and not leg.fallback and leg.source == "learnt"
         assert leg.learned_steps == leg.exact_steps == leg.steps
+        assert 1 <= leg.first_optimal_episode <= 40
     assert r.steps == r.exact_steps
+    # the leg that must get round the wall is not optimal at once: it was learnt
+    assert max(leg.first_optimal_episode for leg in r.legs) > 1
+
+
+def test_every_leg_records_where_its_path_came_from():
+    g = _grid(walls=WALL)
+    exact = plan_route(g, (2, 2, 0), HPS, dataclasses.replace(TrajectoryConfig(), planner="exact"), seed=0)
+    assert {leg.source for leg in exact.legs} == {"exact"}
+    assert all(leg.learned_steps is None and leg.first_optimal_episode is None for leg in exact.legs)
 
 
 def test_every_smoothed_segment_of_the_route_is_clear():
@@ -66,6 +76,8 @@ def test_a_leg_not_learnt_is_an_error_unless_the_exact_fallback_is_allowed():
         plan_route(g, (2, 2, 0), HPS, weak, seed=0)
     r = plan_route(g, (2, 2, 0), HPS, dataclasses.replace(weak, fallback="exact"), seed=0)
     assert any(leg.fallback for leg in r.legs)
+    assert all((leg.source == "fallback") == leg.fallback for leg in r.legs)
+    assert all(leg.learned_steps is None for leg in r.legs if leg.fallback)
     assert all(leg.steps == leg.exact_steps for leg in r.legs if leg.fallback)
 
 

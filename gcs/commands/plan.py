@@ -16,7 +16,8 @@ FLAGS = PLAN_FLAGS + (
     ("--tails", "swarm", "tails", int, "number of tails K (T-UAVs) besides the head (default 4)"),
     ("--formation", "swarm", "shape", str, "formation: ring (default), line, vee, custom"),
     ("--planner", "trajectory", "planner", str, "route planner: qlutp (default) or exact"),
-    ("--method", "trajectory", "method", str, "Q-learning variant: qlearning, qlutp, qlutp* (default)"),
+    ("--method", "trajectory", "method", str, "Q-learning variant: qlearning, qlutp, qlutp* (default: learns from its own "
+                                                 "flights), qlutp-oracle (ablation handed the exact distance field)"),
     ("--episodes", "trajectory", "episodes", int, "Q-learning episode budget per leg (default 40)"),
     ("--fallback", "trajectory", "fallback", str, "none (default) or exact: use the exact path for a leg "
                                                  "Q-learning did not learn"),

@@ -1,8 +1,10 @@
 """Fig. 4 of the paper: steps per episode of qlearning, qlutp and qlutp* on the paper's scenario.
 
 ``gcs experiment convergence --out DIR [--seeds S]`` writes
-``DIR/convergence.csv`` (columns exactly ``method,seed,leg,episode,steps``, the
-steps taken in each training episode) and ``DIR/convergence.png`` (median and
+``DIR/convergence.csv`` (columns exactly ``method,seed,leg,episode,steps``: the
+steps taken in each training episode, episodes counted from 1, and one row per
+leg with method ``exact`` at episode 0 whose steps are the exact optimum, so the
+curves can be checked against it) and ``DIR/convergence.png`` (median and
 interquartile range over seeds and legs, per method, log scale), atomically.
 
 Scenario seed s (:func:`paper_legs`) runs the project's own pipeline on the
@@ -31,8 +33,9 @@ from ..grid import Grid
 from ..output import write_atomic
 from ..progress import ProgressBar
 from ._args import check_seeds, trajectory_config
+from ._parallel import add_parallel_args, run_tasks
 
-from ..trajectory.qlearning import METHODS, LegResult, train_leg
+from ..trajectory.qlearning import PAPER_FIGURE_METHODS as METHODS, LegResult, train_leg
 
 CSV_COLUMNS = ("method", "seed", "leg", "episode", "steps")
 RADIUS_M = 500.0       # the paper's coverage radius r_s
@@ -107,21 +110,30 @@ def train_scenario(scn: Scenario, cfg: TrajectoryConfig, method: str, seed: int,
     return out
 
 
-def convergence_rows(seeds: int, cfg: TrajectoryConfig, methods=METHODS,
-                     on_leg: Callable[[], None] | None = None) -> tuple[list[tuple], dict]:
-    """Rows (method, seed, leg, episode, steps) of Fig. 4 for scenario seeds 0..seeds−1.
+def seed_rows(seed: int, cfg: TrajectoryConfig, methods=METHODS) -> list[tuple]:
+    """Rows of scenario ``seed``: one ``exact`` row per leg at episode 0 (steps = the optimum),
+    then (method, seed, leg, episode, steps) for episodes 1..E of every method."""
+    scn = paper_legs(seed)
+    rows: list[tuple] = []
+    exact: dict[int, int] = {}
+    for method in methods:
+        for li, res in enumerate(train_scenario(scn, cfg, method, seed)):
+            exact[li] = res.optimal_steps
+            rows.extend((method, seed, li, ep + 1, int(s)) for ep, s in enumerate(res.steps_per_episode))
+    return [("exact", seed, li, 0, steps) for li, steps in sorted(exact.items())] + rows
 
-    Also returns {(seed, leg): exact 6-connected optimum in steps} for the figure.
-    """
-    rows, optimum = [], {}
-    for seed in range(seeds):
-        scn = paper_legs(seed)
-        tick = (lambda _done, _total: on_leg()) if on_leg is not None else None
-        for method in methods:
-            for li, res in enumerate(train_scenario(scn, cfg, method, seed, on_leg=tick)):
-                rows.extend((method, seed, li, ep, int(s)) for ep, s in enumerate(res.steps_per_episode))
-                optimum[(seed, li)] = res.optimal_steps
-    return rows, optimum
+
+def _seed_task(task: tuple) -> list[tuple]:
+    seed, cfg, methods = task
+    return seed_rows(seed, cfg, methods)
+
+
+def convergence_rows(seeds: int, cfg: TrajectoryConfig, methods=METHODS, *, jobs: int = 1,
+                     dask: str | None = None, bar: ProgressBar | None = None) -> list[tuple]:
+    """Rows of Fig. 4 for scenario seeds 0..seeds−1 (see :func:`seed_rows`), one task per seed,
+    serially or in parallel (:func:`gcs.experiments._parallel.run_tasks`; the same rows either way)."""
+    tasks = [(seed, cfg, tuple(methods)) for seed in range(seeds)]
+    return [row for rows in run_tasks(_seed_task, tasks, jobs=jobs, dask=dask, bar=bar) for row in rows]
 
 
 def write_csv(path: Path, rows: list[tuple]) -> None:
@@ -133,26 +145,27 @@ def write_csv(path: Path, rows: list[tuple]) -> None:
     _atomic_write(path, buf.getvalue().encode("utf-8"))
 
 
-def plot(path: Path, rows: list[tuple], episodes: int, optimum: dict | None = None) -> None:
-    """Steps vs episode: median and IQR over seeds and legs per method, exact optimum dashed (atomic PNG)."""
+def plot(path: Path, rows: list[tuple], episodes: int) -> None:
+    """Steps vs episode: median and IQR over seeds and legs per method, the exact optimum dotted (atomic PNG)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
-    methods = list(dict.fromkeys(r[0] for r in rows))
+    methods = [m for m in dict.fromkeys(r[0] for r in rows) if m != "exact"]
     ep_axis = np.arange(1, episodes + 1)
     for m in methods:
         per = {}
         for meth, seed, leg, ep, steps in rows:
             if meth == m:
-                per.setdefault((seed, leg), np.zeros(episodes))[ep] = steps
+                per.setdefault((seed, leg), np.zeros(episodes))[ep - 1] = steps
         data = np.array(list(per.values()))
         q1, med, q3 = np.percentile(data, [25, 50, 75], axis=0)
         line, = ax.plot(ep_axis, med, label=f"{m} (median)", linewidth=2 if m == "qlutp*" else 1.2)
         ax.fill_between(ep_axis, q1, q3, alpha=0.25, color=line.get_color(), linewidth=0)
+    optimum = [r[4] for r in rows if r[0] == "exact"]
     if optimum:
-        ax.axhline(float(np.median(list(optimum.values()))), color="black", linestyle=":", linewidth=1.5,
+        ax.axhline(float(np.median(optimum)), color="black", linestyle=":", linewidth=1.5,
                    zorder=4, label="exact optimum (BFS, median)")
     ax.set_yscale("log")
     ax.set_xlabel("episode")
@@ -182,6 +195,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=10, metavar="S", help="scenario seeds 0..S-1 (default 10)")
     p.add_argument("--episodes", type=int, default=None, metavar="E", help="episode budget (default 40)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_parallel_args(p)
     p.set_defaults(func=run)
     return p
 
@@ -190,14 +204,12 @@ def run(args: argparse.Namespace) -> int:
     """Run the convergence experiment and write DIR/convergence.csv and DIR/convergence.png."""
     check_seeds(args)
     cfg = trajectory_config(args)
-    total = args.seeds * len(METHODS) * (N_HPS + 1)
-    bar = ProgressBar("convergence", total, "legs", quiet=getattr(args, "quiet", False))
-
-    rows, optimum = convergence_rows(args.seeds, cfg, on_leg=bar.tick)
+    bar = ProgressBar("convergence", args.seeds, "seeds", quiet=getattr(args, "quiet", False), eta=True)
+    rows = convergence_rows(args.seeds, cfg, jobs=args.jobs, dask=args.dask, bar=bar)
     bar.close()
     out = Path(args.out)
     write_csv(out / "convergence.csv", rows)
-    plot(out / "convergence.png", rows, cfg.episodes, optimum)
+    plot(out / "convergence.png", rows, cfg.episodes)
     if not getattr(args, "quiet", False):
         print(f"wrote {out / 'convergence.csv'} ({len(rows)} rows) and {out / 'convergence.png'}")
     return 0

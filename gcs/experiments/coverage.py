@@ -33,6 +33,7 @@ import numpy as np
 from ..output import write_atomic
 from ..progress import ProgressBar
 from ._args import check_seeds
+from ._parallel import add_parallel_args, run_tasks
 from ..config import DeployConfig
 from ..deploy import coverage_sweep, required_covered
 
@@ -51,30 +52,39 @@ def paper_users(m: int, seed: int, side_m: float = SIDE_M) -> np.ndarray:
     return np.random.default_rng([seed, m]).uniform(0.0, side_m, size=(m, 2))
 
 
+def _run_task(task: tuple) -> tuple[list[tuple], dict]:
+    """Every method's sweep N = 1..n_max for M GUs and one seed (the GUs shared by the methods)."""
+    m, seed, methods, n_max, base = task
+    rows, fewest = [], {}
+    need = required_covered(base.threshold, m)
+    gus = paper_users(m, seed)
+    for method in methods:
+        cfg = dataclasses.replace(base, method=method)
+        rates = coverage_sweep(gus, RADIUS_M, n_max, cfg, seed)
+        rows.extend((method, m, n, seed, float(r)) for n, r in enumerate(rates, start=1))
+        counts = np.rint(rates * m).astype(int)
+        if not (counts >= need).any() and cfg.max_hps > n_max:
+            rates = coverage_sweep(gus, RADIUS_M, cfg.max_hps, cfg, seed)
+            counts = np.rint(rates * m).astype(int)
+        hit = np.flatnonzero(counts >= need)
+        fewest[(method, m, seed)] = int(hit[0]) + 1 if hit.size else None
+    return rows, fewest
+
+
 def coverage_runs(methods, users=USERS, seeds: int = 20, n_max: int = N_MAX,
-                  base: DeployConfig | None = None, on_run=None):
+                  base: DeployConfig | None = None, *, jobs: int = 1, dask: str | None = None,
+                  bar: ProgressBar | None = None):
     """All runs of Fig. 3 → (rows [(method, M, N, seed, rate)], fewest {(method, M, seed): N or None}).
 
     ``fewest`` is the fewest N ≤ ``base.max_hps`` whose Υ reaches 90 % (None if none does).
+    One task per (M, seed), serially or in parallel (:func:`gcs.experiments._parallel.run_tasks`).
     """
     base = base or DeployConfig(threshold=THRESHOLD)
+    tasks = [(m, seed, tuple(methods), n_max, base) for m in users for seed in range(seeds)]
     rows, fewest = [], {}
-    for m in users:
-        need = required_covered(base.threshold, m)
-        for seed in range(seeds):
-            gus = paper_users(m, seed)
-            for method in methods:
-                cfg = dataclasses.replace(base, method=method)
-                rates = coverage_sweep(gus, RADIUS_M, n_max, cfg, seed)
-                rows.extend((method, m, n, seed, float(r)) for n, r in enumerate(rates, start=1))
-                counts = np.rint(rates * m).astype(int)
-                if not (counts >= need).any() and cfg.max_hps > n_max:
-                    rates = coverage_sweep(gus, RADIUS_M, cfg.max_hps, cfg, seed)
-                    counts = np.rint(rates * m).astype(int)
-                hit = np.flatnonzero(counts >= need)
-                fewest[(method, m, seed)] = int(hit[0]) + 1 if hit.size else None
-                if on_run:
-                    on_run()
+    for r, f in run_tasks(_run_task, tasks, jobs=jobs, dask=dask, bar=bar):
+        rows.extend(r)
+        fewest.update(f)
     return rows, fewest
 
 
@@ -165,6 +175,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), metavar="METHOD",
                    help="HP methods among kmeans, greedy, exact (default: all three)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+    add_parallel_args(p)
     p.set_defaults(func=run)
     return p
 
@@ -174,10 +185,8 @@ def run(args: argparse.Namespace) -> int:
     check_seeds(args)
     methods = list(dict.fromkeys(args.methods))
     quiet = getattr(args, "quiet", False)
-    total = len(USERS) * args.seeds * len(methods)
-    bar = ProgressBar("coverage", total, "runs", quiet=quiet)
-
-    rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=bar.tick)
+    bar = ProgressBar("coverage", len(USERS) * args.seeds, "runs", quiet=quiet, eta=True)
+    rows, fewest = coverage_runs(methods, seeds=args.seeds, jobs=args.jobs, dask=args.dask, bar=bar)
     bar.close()
     summary = summarise(rows, fewest, methods)
     out = Path(args.out)

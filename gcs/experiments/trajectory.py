@@ -43,7 +43,8 @@ from ..grid import Grid
 from ..output import write_atomic
 from ..progress import ProgressBar
 from ._args import check_seeds, trajectory_config
-from ..trajectory.qlearning import METHODS as LEARNT, train_leg
+from ._parallel import add_parallel_args, run_tasks
+from ..trajectory.qlearning import PAPER_FIGURE_METHODS as LEARNT, train_leg
 
 CSV_COLUMNS = ("method", "hps", "seed", "steps", "length_m", "reached")
 METHODS = LEARNT + ("exact",)
@@ -152,30 +153,32 @@ def plan_tour(problem: TourProblem, method: str, cfg: TrajectoryConfig) -> TourR
     return TourResult(method, problem.n_hps, problem.seed, steps, float(length), legs_ok == n_legs, n_legs, legs_ok)
 
 
+def _tour_task(task: tuple) -> tuple[list[TourResult], str | None]:
+    """Every method's tour of scenario (seed, N), or a note when an HP cannot be placed or reached."""
+    seed, n_hps, cfg, methods = task
+    try:
+        problem = paper_tour(seed, n_hps)
+    except UnreachableError as exc:
+        return [], f"seed {seed}, N = {n_hps}: {exc}"
+    return [plan_tour(problem, method, cfg) for method in methods], None
+
+
 def trajectory_rows(seeds: int, hps_sets: Sequence[int] = HPS_SETS, cfg: TrajectoryConfig | None = None,
-                    methods: Sequence[str] = METHODS,
-                    on_tour: Callable[[], None] | None = None) -> tuple[list[TourResult], list[str]]:
+                    methods: Sequence[str] = METHODS, *, jobs: int = 1, dask: str | None = None,
+                    bar: ProgressBar | None = None) -> tuple[list[TourResult], list[str]]:
     """Tours of every method for scenario seeds 0..seeds−1 and every N in ``hps_sets``.
 
-    Returns the results (seed, N, method order) and a note per (seed, N) skipped
-    because an HP could not be placed or reached.
+    One task per (seed, N), serially or in parallel (:func:`gcs.experiments._parallel.run_tasks`,
+    the same results either way).  Returns the results (seed, N, method order) and a note per
+    (seed, N) skipped because an HP could not be placed or reached.
     """
     cfg = cfg or TrajectoryConfig()
+    tasks = [(seed, n_hps, cfg, tuple(methods)) for seed in range(seeds) for n_hps in hps_sets]
     out, skipped = [], []
-    for seed in range(seeds):
-        for n_hps in hps_sets:
-            try:
-                problem = paper_tour(seed, n_hps)
-            except UnreachableError as exc:
-                skipped.append(f"seed {seed}, N = {n_hps}: {exc}")
-                for _ in methods:
-                    if on_tour is not None:
-                        on_tour()
-                continue
-            for method in methods:
-                out.append(plan_tour(problem, method, cfg))
-                if on_tour is not None:
-                    on_tour()
+    for results, note in run_tasks(_tour_task, tasks, jobs=jobs, dask=dask, bar=bar):
+        out.extend(results)
+        if note is not None:
+            skipped.append(note)
     return out, skipped
 
 
@@ -311,6 +314,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="numbers of HPs to plan for (default 4,6,8)")
     p.add_argument("--episodes", type=int, default=None, metavar="E", help="episode budget per leg (default 40)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    add_parallel_args(p)
     p.set_defaults(func=run)
     return p
 
@@ -320,10 +324,8 @@ def run(args: argparse.Namespace) -> int:
     check_seeds(args)
     cfg = trajectory_config(args)
     quiet = getattr(args, "quiet", False)
-    total = args.seeds * len(args.hps_sets) * len(METHODS)
-    bar = ProgressBar("trajectory", total, "tours", quiet=quiet)
-
-    results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, on_tour=bar.tick)
+    bar = ProgressBar("trajectory", args.seeds * len(args.hps_sets), "scenarios", quiet=quiet, eta=True)
+    results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, jobs=args.jobs, dask=args.dask, bar=bar)
     bar.close()
     if not results:
         raise UnreachableError("experiment trajectory: no tour could be planned: " + "; ".join(skipped))

@@ -142,12 +142,15 @@ def train_episodes(Q, nxt, phi, tie_h, start, goal, step_r, goal_r, coll_r, alph
 
 
 @njit(cache=True)
-def greedy_rollout(Q, nxt, tie_h, start, goal, tol, tie_mode, cap, path_out):
+def greedy_rollout(Q, nxt, nbr, tie_h, start, goal, tol, tie_mode, cap, path_out):
     """Follow the greedy policy (no exploration, deterministic ties) from start.
 
-    Stops on the goal, on a collision, on revisiting a state (a deterministic
-    policy then loops forever) or after ``cap`` steps.  Writes visited states to
-    ``path_out`` and returns (n_states_written, reached, collided).
+    The action is chosen on Q with ties by ``tie_h`` of ``nbr[s, a]`` (the cube the
+    learner would reach: ``nxt`` itself for the map-aware learners, the grid's box for
+    QLUTP*); the move is made in the environment ``nxt``.  Stops on the goal, on a
+    collision, on revisiting a state (a deterministic policy then loops forever) or
+    after ``cap`` steps.  Writes visited states to ``path_out`` and returns
+    (n_states_written, reached, collided).
     """
     visited = np.zeros(nxt.shape[0], dtype=np.bool_)
     s = start
@@ -157,7 +160,7 @@ def greedy_rollout(Q, nxt, tie_h, start, goal, tol, tie_mode, cap, path_out):
     while n <= cap:
         if s == goal:
             return n, True, False
-        a = _choose(Q, nxt, tie_h, s, tol, tie_mode, False)
+        a = _choose(Q, nbr, tie_h, s, tol, tie_mode, False)
         t = nxt[s, a]
         if t < 0:
             return n, False, True

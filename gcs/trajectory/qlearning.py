@@ -1,52 +1,38 @@
-"""QLUTP — tabular Q-learning of one leg, Algorithm 2 of the paper, and our variant QLUTP*.
+"""QLUTP — tabular Q-learning of one leg, Algorithm 2 of the paper, our QLUTP* and an oracle ablation.
 
-Three methods share one MDP (:mod:`gcs.trajectory.mdp`) and one compiled loop
-(:mod:`gcs.trajectory._kernels`); they differ only in their settings:
+Four methods share one MDP (:mod:`gcs.trajectory.mdp`) and compiled loops
+(:mod:`gcs.trajectory._kernels`, :mod:`gcs.trajectory._dyna`):
 
-``"qlearning"``  Q₀ = 0, α = γ = 0.6, constant ε-greedy (eq. 22), ties at random.
-``"qlutp"``      the same with the paper's ε(ep)-greedy, ε(ep) = max(ε_min, ε_start·decay^ep)
-                 (the paper gives no formula; this exponential decay is ours).
-``"qlutp*"``     what makes it converge within the paper's 40 episodes.  Measured on the
-                 paper's scenario, 20 seeds × 7 legs (``bench/bench_qlearning.py --ablation``):
-                 the defaults give 140/140 legs optimal, 20/20 seeds; changing one choice:
+``"qlearning"``     Q₀ = 0, α = γ = 0.6, constant ε-greedy (eq. 22), ties at random.
+``"qlutp"``         the same with the paper's ε(ep)-greedy, ε(ep) = max(ε_min, ε_start·decay^ep)
+                    (the paper gives no formula; this exponential decay is ours).
+``"qlutp*"``        (default) learns only from its own experience — Dyna-Q with a learnt model:
 
-  * **potential-based shaping** F = γΦ(s′) − Φ(s) (Ng, Harada & Russell 1999: the
-    optimal policy is unchanged), Φ(s) = V_h(s), the discounted return of a
-    straight run of h(s) steps to the HP (:func:`potential`).  h = the exact
-    BFS distance on the free grid (``star_potential = "bfs"``, default): the
-    shaped Q* is then 0 for every optimal move and < 0 for every other, so
-    Q₀ = 0 is exact for the good moves and one backup exposes a bad one.
-    ``"manhattan"`` (ignores obstacles; Q₀ = 0 is then optimistic, LRTA*-like
-    learning): 138/140 optimal, 18/20 seeds (20/20 with 1,000 episodes); no
-    shaping: 95/140 optimal, 1/20 seeds.
-  * **safe γ** (``star_gamma`` = 0.999): a move towards the HP is worth
-    ≈ γ^d·(0.1Δl + 100(1 − γ)) more than one away; at γ = 0.6 that falls under
-    float64 resolution beyond ~80 steps (γ = 0.6: 134/140 optimal, 14/20 seeds;
-    a 127-step maze fails, see tests); at 0.999 it is still ≈ 1 at 600 steps.
-  * **one-step lookahead** (``star_lookahead``, decision-time Dyna planning): the
-    map is known (Section III.B.1 puts the obstacles in the state), so before each
-    greedy move all 6 moves of the current cube are backed up on the known model.
-    Without it: 139/140 optimal, 19/20 seeds.
-  * **map-aware ties** (``star_ties = "heuristic"``): ties of max Q go to the move
-    with the smallest Manhattan distance of the next cube, then the lowest action
-    index — deterministic, so the greedy rollout follows the trained path.  At
-    random: 18/140 legs reached.
-  * **backward replay** (``star_replay`` = 1, Dyna-style): after each episode its
-    cubes are swept backwards, backing up all their moves.  No effect with the
-    BFS potential; without it Manhattan gives 130/140 optimal, 12/20 seeds, and
-    no shaping 4/140 optimal.
-  * no measured effect on the result, kept as options: masking moves into
-    obstacles / out of the grid (``star_mask``, on: fewer updates, no collision
-    in training), α = 1 (``star_alpha``; moves are deterministic; 0.6 gives the
-    same), ε* > 0 (``star_epsilon``, 0; 0.1 gives the same).
+  * **optimistic initial values** from an obstacle-blind potential:
+    Q₀(s, a) = r(s, a) + γ·Φ(s′) with Φ(s) = V_h(s), the discounted return of a
+    straight run of h(s) steps to the HP (:func:`potential`), h = Manhattan
+    (``star_potential``, default) or Euclidean distance — never shorter than the
+    real distance, so the values are optimistic and unexplored moves attract;
+  * **a model learnt from its transitions**: the cubes it bumped into (a collision
+    says the cube is blocked; moves are deterministic) and the cubes it stood on;
+    untried moves are modelled as free;
+  * **prioritised sweeping** on that model after every real step (up to
+    ``star_planning`` backups, over the cubes seen; unseen cubes keep Q₀);
+  * the paper's ε*(ep) (``star_epsilon``, 0 by default: optimism explores), α = 1,
+    γ = 0.999 (``star_gamma``: the advantage of a good move ≈ γ^d stays resolvable),
+    ties of max Q towards the would-be next cube nearest the HP, then nearest the
+    start–goal line (geometry only).
 
-With these defaults the greedy policy is optimal after the first episode; the
-remaining episodes only confirm it.
+  Nothing computed from the obstacle map reaches it: no distance field, no exact
+  path, no free-cube mask.  The BFS distance below only *reports* the optimum.
+``"qlutp-oracle"``  ablation, never the default: the old QLUTP*, handed the answer —
+                    shaping potential = the exact BFS distance field, moves masked and
+                    looked ahead on the known map.  Its greedy policy is optimal from the
+                    first episode, by construction.
 
 Memory: the Q-table spans the whole grid, float64, 48 bytes per cube (100×100×4
-→ 1.9 MB; a 6 km × 6 km site at Δl = 20 m, 301×301×4 → 17 MB), so no sub-box is
-needed; with the transition table (24 B), Φ, distances and episode buffers a
-leg peaks at ≈ 130 B per cube (measured 46 MiB on the 6 km site).
+→ 1.9 MB; 301×301×4 → 17 MB); QLUTP* adds its model, the box's neighbour table and
+the queue (≈ 50 B per cube).
 """
 
 from __future__ import annotations
@@ -59,11 +45,14 @@ import numpy as np
 from ..config import TrajectoryConfig
 from ..errors import ConfigError, UnreachableError
 from ..grid import Grid
+from . import _dyna as D
 from . import _kernels as K
 from .mdp import N_ACTIONS, cell_of, check_cell, flat_index, rewards, transition_table
 
-METHODS = ("qlearning", "qlutp", "qlutp*")
+METHODS = ("qlearning", "qlutp", "qlutp*", "qlutp-oracle")
+PAPER_FIGURE_METHODS = ("qlearning", "qlutp", "qlutp*")   # what Fig. 4 / 5 compare (the oracle is an ablation)
 ProgressFn = Callable[[int, int], None]
+_THETA = 1e-9          # prioritised sweeping: value changes below this are not propagated
 
 
 @dataclass(frozen=True)
@@ -77,10 +66,11 @@ class LegResult:
     reached: bool                 # the greedy rollout reaches the goal HP
     collided: bool                # the greedy rollout ran into an obstacle / the grid's edge
     episodes: int
-    steps_per_episode: np.ndarray  # (episodes,) int steps taken in each training episode
-    updates: int                  # Q updates done (real steps + planning replays)
-    optimal_steps: int            # exact 6-connected shortest path (BFS), in grid steps
+    steps_per_episode: np.ndarray  # (episodes,) int steps taken in each training episode (bumps count)
+    updates: int                  # Q updates done (real steps + planning backups)
+    optimal_steps: int            # exact 6-connected shortest path (BFS), in grid steps — reported, not learnt from
     trace: np.ndarray | None = field(default=None, repr=False)  # flat states of every episode if recorded
+    experienced: np.ndarray | None = field(default=None, repr=False)  # qlutp*: flat cubes it stood on or bumped
 
     @property
     def steps(self) -> int:
@@ -92,12 +82,18 @@ class LegResult:
         """Greedy path steps minus the optimum; None when the goal is not reached."""
         return self.steps - self.optimal_steps if self.reached else None
 
+    @property
+    def first_optimal_episode(self) -> int | None:
+        """The first training episode (1-based) that walked an optimal path, None if none did."""
+        hit = np.flatnonzero(self.steps_per_episode == self.optimal_steps)
+        return int(hit[0]) + 1 if len(hit) else None
+
 
 def epsilon_schedule(method: str, cfg: TrajectoryConfig, episodes: int | None = None) -> np.ndarray:
     """Exploration probability per episode (float64, length ``episodes``), eq. (22).
 
     ``qlearning``: constant ε; ``qlutp``: ε(ep) = max(ε_min, ε_start·decay^ep);
-    ``qlutp*``: ε*(ep) = ε*_start·decay^ep.  ep counts from 0.
+    ``qlutp*`` / ``qlutp-oracle``: ε*(ep) = ε*_start·decay^ep.  ep counts from 0.
     """
     _check_method(method)
     n = cfg.episodes if episodes is None else int(episodes)
@@ -110,7 +106,7 @@ def epsilon_schedule(method: str, cfg: TrajectoryConfig, episodes: int | None = 
 
 
 def potential(h_steps: np.ndarray, gamma: float, cell_m: float) -> np.ndarray:
-    """Shaping potential Φ(s) = V_h(s): discounted return of a straight run of h steps to the HP.
+    """Potential Φ(s) = V_h(s): discounted return of a straight run of h steps to the HP.
 
     Φ = Σ_{t<h−1} γ^t·(−0.1Δl) + γ^(h−1)·100 for h ≥ 1 and Φ = 0 at the HP
     (a terminal state must have Φ = 0 for shaping to keep the optimal policy).
@@ -132,13 +128,13 @@ def manhattan_steps(shape: tuple[int, int, int], goal_cell) -> np.ndarray:
     return (np.abs(ii - g[0]) + np.abs(jj - g[1]) + np.abs(kk - g[2])).ravel().astype(np.int64)
 
 
-_LINE_SCALE = 1 << 20    # tie key = Manhattan · 2^20 + 1000 · distance to the start–goal line (cells)
+_LINE_SCALE = D.LINE_SCALE    # tie key = Manhattan · 2^20 + 1000 · distance to the start–goal line (cells)
 
 
 def tie_keys(shape: tuple[int, int, int], start_cell, goal_cell) -> np.ndarray:
     """Integer tie-break key per cube (flat order): Manhattan steps to the goal, then nearness to the
     straight line start → goal.  Among equally good moves this keeps the learnt path close to the
-    line, as the exact search does, so that smoothing shortcuts it as well."""
+    line, as the exact search does, so that smoothing shortcuts it as well (geometry only)."""
     ii, jj, kk = np.indices(shape)
     c = np.stack([ii, jj, kk], axis=-1).reshape(-1, 3).astype(np.float64)
     a, b = np.asarray(start_cell, dtype=np.float64), np.asarray(goal_cell, dtype=np.float64)
@@ -149,30 +145,9 @@ def tie_keys(shape: tuple[int, int, int], start_cell, goal_cell) -> np.ndarray:
     return manhattan_steps(shape, goal_cell) * _LINE_SCALE + near
 
 
-@dataclass(frozen=True)
-class _Settings:
-    alpha: float
-    gamma: float
-    shaping: str          # "bfs" | "manhattan" | "none"
-    mask: bool
-    replay: int
-    lookahead: bool
-    tie_mode: int
-    tol: float
-
-
 def _check_method(method: str) -> None:
     if method not in METHODS:
         raise ConfigError(f"trajectory.method = {method!r}: expected one of {', '.join(METHODS)}")
-
-
-def _settings(method: str, cfg: TrajectoryConfig) -> _Settings:
-    _check_method(method)
-    if method == "qlutp*":
-        return _Settings(cfg.star_alpha, cfg.star_gamma, cfg.star_potential, cfg.star_mask,
-                         cfg.star_replay, cfg.star_lookahead,
-                         K.TIE_HEURISTIC if cfg.star_ties == "heuristic" else K.TIE_RANDOM, 1e-9)
-    return _Settings(cfg.alpha, cfg.gamma, "none", False, 0, False, K.TIE_RANDOM, 0.0)
 
 
 def train_leg(grid: Grid, start_cell, goal_cell, cfg: TrajectoryConfig, method: str, seed: int,
@@ -184,16 +159,23 @@ def train_leg(grid: Grid, start_cell, goal_cell, cfg: TrajectoryConfig, method: 
     checks it reaches the HP without collision within #free-cubes steps.
     ``progress(done, total)`` is called between chunks of episodes.  With
     ``record_steps`` the visited states of every episode are kept in ``trace``.
-    Raises UnreachableError if the HP cannot be reached on the free grid at all.
+    Raises UnreachableError if the HP cannot be reached on the free grid at all
+    (checked by the planner on the map, before and apart from any learning).
     """
-    st = _settings(method, cfg)
+    _check_method(method)
     start = check_cell(grid, start_cell, "start")
     goal = check_cell(grid, goal_cell, "goal HP")
     shape = grid.shape
-    nxt = transition_table(grid.blocked)
     s0, sg = flat_index(shape, start), flat_index(shape, goal)
-    dist = K.bfs_distance(nxt, sg)
-    if dist[s0] < 0:
+    blocked = np.ascontiguousarray(grid.blocked, dtype=np.bool_).ravel()
+    if method == "qlutp*":
+        env, dist = None, None
+        optimum = int(D.bfs_steps(blocked, *shape, s0, sg))   # the referee's, never the learner's
+    else:
+        env = transition_table(grid.blocked)
+        dist = K.bfs_distance(env, sg)
+        optimum = int(dist[s0])
+    if optimum < 0:
         raise UnreachableError(f"trajectory: HP cube {goal} cannot be reached from {start} on the free grid "
                                "(walled in by obstacles or no-fly zones): move the HP or widen the band")
     n_free = int(grid.free.sum())
@@ -202,45 +184,106 @@ def train_leg(grid: Grid, start_cell, goal_cell, cfg: TrajectoryConfig, method: 
         return _freeze(LegResult(method, start, goal, np.array([start], dtype=np.int64), True, False, 0,
                                  np.zeros(0, dtype=np.int64), 0, 0, np.zeros(0, dtype=np.int64)
                                  if record_steps else None))
-
-    manhattan = manhattan_steps(shape, goal)
-    h = np.where(dist >= 0, dist, n_free) if st.shaping == "bfs" else manhattan
-    phi = potential(h, st.gamma, grid.cell_m) if st.shaping != "none" else np.zeros(nxt.shape[0])
-    tie_h = tie_keys(shape, start, goal) if st.tie_mode != K.TIE_RANDOM else np.zeros(1, dtype=np.int64)
-
-    q = np.zeros((nxt.shape[0], N_ACTIONS), dtype=np.float64)
-    if st.mask:
-        q[nxt < 0] = -np.inf
-    r = rewards(grid.cell_m)
     eps = epsilon_schedule(method, cfg, episodes)
     seeds = np.random.default_rng(seed).integers(0, 2**31 - 1, size=episodes, dtype=np.int64)
     max_steps = int(cfg.max_episode_steps) or 4 * n_free
     buf_s = np.empty(max_steps, dtype=np.int32)
-    buf_a = np.empty(max_steps, dtype=np.int8)
     steps = np.zeros(episodes, dtype=np.int64)
+    if method == "qlutp*":
+        learner = _Dyna(grid, blocked, s0, sg, cfg, eps, seeds, max_steps, buf_s, steps)
+    else:
+        learner = _Table(grid, env, dist, start, goal, sg, method, cfg, eps, seeds, s0, n_free, max_steps,
+                         buf_s, steps)
     chunk = 1 if record_steps else max(1, episodes // 100)
     traces: list[np.ndarray] = []
     updates = 0
     for ep0 in range(0, episodes, chunk):
         ep1 = min(episodes, ep0 + chunk)
-        updates += K.train_episodes(q, nxt, phi, tie_h, s0, sg, r.step, r.goal, r.collision, st.alpha,
-                                    st.gamma, eps, seeds, ep0, ep1, max_steps, st.tol, st.tie_mode,
-                                    st.lookahead, st.replay, buf_s, buf_a, steps)
+        updates += learner.run(ep0, ep1)
         if record_steps:
             traces.append(buf_s[: steps[ep0]].astype(np.int64))
         if progress is not None:
             progress(ep1, episodes)
-
     path_buf = np.empty(n_free + 1, dtype=np.int64)
-    n, reached, collided = K.greedy_rollout(q, nxt, tie_h, s0, sg, st.tol, st.tie_mode, n_free, path_buf)
+    n, reached, collided = learner.rollout(n_free, path_buf)
     path = cell_of(shape, path_buf[:n])
     trace = np.concatenate(traces) if record_steps else None
     return _freeze(LegResult(method, start, goal, path, bool(reached), bool(collided), episodes, steps,
-                             int(updates), int(dist[s0]), trace))
+                             int(updates), optimum, trace, learner.experienced()))
+
+
+_POTENTIALS = {"none": 0, "manhattan": 1, "euclidean": 2}
+
+
+class _Dyna:
+    """QLUTP*: its state (Q, model, queue) and the compiled episode loop and rollout.
+
+    Q₀ and tie keys are computed in the loop the first time a cube is touched, so the
+    learner is given no table built from the grid, and a leg costs what it explores."""
+
+    def __init__(self, grid, blocked, s0, sg, cfg, eps, seeds, max_steps, buf_s, steps):
+        n = blocked.shape[0]
+        r = rewards(grid.cell_m)
+        self.p = (np.int64(sg), *(np.int64(v) for v in grid.shape), np.int64(_POTENTIALS[cfg.star_potential]),
+                  float(cfg.star_gamma), r.step, r.goal, r.collision)
+        self.q, self.qinit = np.empty((n, N_ACTIONS), dtype=np.float64), np.zeros(n, dtype=np.bool_)
+        self.known_blocked, self.seen = np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
+        self.heap, self.hpos = np.empty(n, dtype=np.int64), np.full(n, -1, dtype=np.int64)
+        self.hprio, self.hsize = np.empty(n, dtype=np.float64), np.zeros(1, dtype=np.int64)
+        self.blocked, self.s0, self.cfg, self.eps, self.seeds = blocked, s0, cfg, eps, seeds
+        self.max_steps, self.buf_s, self.steps = max_steps, buf_s, steps
+        self.ties = cfg.star_ties == "heuristic"
+
+    def run(self, ep0: int, ep1: int) -> int:
+        return D.train_dyna(self.q, self.qinit, self.blocked, self.p, self.s0, float(self.cfg.star_alpha),
+                            self.eps, self.seeds, ep0, ep1, self.max_steps, 1e-9, self.ties,
+                            int(self.cfg.star_planning), _THETA, self.known_blocked, self.seen, self.heap,
+                            self.hpos, self.hprio, self.hsize, self.buf_s, self.steps)
+
+    def rollout(self, cap: int, path_buf: np.ndarray):
+        return D.rollout_dyna(self.q, self.qinit, self.blocked, self.p, self.s0, 1e-9, self.ties, cap, path_buf)
+
+    def experienced(self) -> np.ndarray:
+        """Flat indices of the cubes it stood on or bumped into."""
+        return np.flatnonzero(self.known_blocked | self.seen)
+
+
+class _Table:
+    """qlearning / qlutp (Q₀ = 0, no shaping) and the oracle ablation (BFS shaping on the known map)."""
+
+    def __init__(self, grid, env, dist, start, goal, sg, method, cfg, eps, seeds, s0, n_free, max_steps,
+                 buf_s, steps):
+        oracle = method == "qlutp-oracle"
+        self.alpha, self.gamma = (cfg.star_alpha, cfg.star_gamma) if oracle else (cfg.alpha, cfg.gamma)
+        self.phi = (potential(np.where(dist >= 0, dist, n_free), self.gamma, grid.cell_m) if oracle
+                    else np.zeros(env.shape[0]))
+        self.q = np.zeros((env.shape[0], N_ACTIONS), dtype=np.float64)
+        if oracle:
+            self.q[env < 0] = -np.inf                          # masked on the known map
+        self.tie_mode = K.TIE_HEURISTIC if oracle and cfg.star_ties == "heuristic" else K.TIE_RANDOM
+        self.tie_h = tie_keys(grid.shape, start, goal) if self.tie_mode != K.TIE_RANDOM else np.zeros(1, np.int64)
+        self.tol = 1e-9 if oracle else 0.0
+        self.oracle, self.env, self.sg, self.s0, self.eps, self.seeds = oracle, env, sg, s0, eps, seeds
+        self.r, self.max_steps, self.buf_s, self.steps = rewards(grid.cell_m), max_steps, buf_s, steps
+        self.buf_a = np.empty(max_steps, dtype=np.int8)
+
+    def run(self, ep0: int, ep1: int) -> int:
+        r = self.r
+        return K.train_episodes(self.q, self.env, self.phi, self.tie_h, self.s0, self.sg, r.step, r.goal,
+                                r.collision, self.alpha, self.gamma, self.eps, self.seeds, ep0, ep1, self.max_steps,
+                                self.tol, self.tie_mode, self.oracle, 1 if self.oracle else 0, self.buf_s,
+                                self.buf_a, self.steps)
+
+    def rollout(self, cap: int, path_buf: np.ndarray):
+        return K.greedy_rollout(self.q, self.env, self.env, self.tie_h, self.s0, self.sg, self.tol, self.tie_mode,
+                                cap, path_buf)
+
+    def experienced(self) -> None:
+        return None
 
 
 def _freeze(res: LegResult) -> LegResult:
-    for a in (res.path, res.steps_per_episode, res.trace):
+    for a in (res.path, res.steps_per_episode, res.trace, res.experienced):
         if a is not None:
             a.flags.writeable = False
     return res
