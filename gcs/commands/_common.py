@@ -28,7 +28,7 @@ PLAN_FLAGS: tuple[tuple[str, str | None, str, type, str], ...] = (
 
 
 _METAVARS = {"seed": "S", "threshold": "F", "hps": "N", "max_hps": "N", "users": "N", "tails": "K",
-             "episodes": "E"}
+             "episodes": "E", "boundary": "area|M|none", "dem": "FILE.tif", "alt_frame": "relative|terrain"}
 
 
 def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
@@ -39,6 +39,13 @@ def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
                        metavar=_METAVARS.get(key, key.split("_")[-1].upper() if kind is not str else "NAME"))
     p.add_argument("--home", metavar="LAT,LON", type=parse_latlon, default=None,
                    help="home (launch) point when the site has no 'home' feature")
+
+
+def add_site_flags(p: argparse.ArgumentParser) -> None:
+    """Flags of how the site file is read (``gcs site``, ``gcs plan``)."""
+    p.add_argument("--strict", action="store_true",
+                   help="refuse invalid obstacle / no-fly footprints instead of repairing them (default: "
+                        "repair conservatively, one warning per feature)")
 
 
 def parse_latlon(text: str) -> tuple[float, float]:

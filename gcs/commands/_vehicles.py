@@ -14,6 +14,7 @@ from ..errors import LinkError, MissionFormatError
 from ..link import Link, connect, discover, load_key
 from ..mission.items import Mission
 from ..mission.waypoints import read_waypoints
+from ..sortie_files import sortie_manifest
 
 
 def add_link_flags(p, *, many: bool = True) -> None:
@@ -44,8 +45,16 @@ class PlannedUav:
     mission: Mission
 
 
-def read_plan_uavs(directory: str | Path) -> tuple[str, list[PlannedUav]]:
-    """(autopilot, UAVs) of a ``gcs plan`` output directory (manifest.json + uav<sysid>.waypoints)."""
+def add_sortie_flag(p, what: str) -> None:
+    """--sortie K: which sortie of a plan split into several (required then)."""
+    p.add_argument("--sortie", type=int, default=None, metavar="K",
+                   help=f"{what} sortie K of a plan split into sorties (its uav<sysid>_s<K>.waypoints); "
+                        "required for such a plan")
+
+
+def read_plan_uavs(directory: str | Path, sortie: int | None = None) -> tuple[str, list[PlannedUav]]:
+    """(autopilot, UAVs) of a ``gcs plan`` output directory (manifest.json + uav<sysid>.waypoints),
+    of sortie ``sortie`` (1-based) for a plan split into several."""
     d = Path(directory)
     try:
         m = json.loads((d / "manifest.json").read_text(encoding="utf-8"))
@@ -53,6 +62,7 @@ def read_plan_uavs(directory: str | Path) -> tuple[str, list[PlannedUav]]:
         raise MissionFormatError(f"{d}: no manifest.json — give a directory written by `gcs plan --out DIR`") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise MissionFormatError(f"{d}/manifest.json cannot be read: {exc}") from None
+    m = sortie_manifest(m, sortie, d)
     autopilot = str(m.get("mission", {}).get("autopilot", "ardupilot"))
     uavs = []
     for u in m.get("uavs", []):
@@ -138,3 +148,32 @@ class ProgressBars:
         with self.lock:
             if self.on:
                 self._draw()
+
+
+_AUTOPILOT_NAMES = {"ardupilot": "ArduPilot", "px4": "PX4", "generic": "a generic autopilot"}
+
+
+def check_autopilots(autopilot: str, uavs: list[PlannedUav], by_sysid: dict[int, Link]) -> None:
+    """Refuse (LinkError) any vehicle whose HEARTBEAT names another autopilot than the plan's ``--autopilot``.
+
+    The layouts differ (ArduPilot's item 0 is home, PX4 has none): a PX4-layout mission "verifies" on
+    an ArduPilot vehicle after the vehicle took its take-off for its home item.
+    """
+    wrong = []
+    for u in uavs:
+        have = by_sysid[u.sysid].vehicles[u.sysid].autopilot_name
+        if have != autopilot:
+            wrong.append(f"sysid {u.sysid}: the vehicle's HEARTBEAT says {_AUTOPILOT_NAMES.get(have, have)} but the "
+                         f"plan is for {_AUTOPILOT_NAMES.get(autopilot, autopilot)} (--autopilot {autopilot})")
+    if wrong:
+        raise LinkError("; ".join(wrong) + f" — re-plan with --autopilot {'px4' if autopilot != 'px4' else 'ardupilot'}"
+                        " or connect the right vehicles; nothing was sent")
+
+
+def link_args(args) -> list[str]:
+    """The --connect / --map flags of ``args``, as a command line to repeat them (e.g. for `gcs abort`)."""
+    out = [f"--connect {u}" for u in getattr(args, "connect", [])]
+    out += [f"--map {t}" for t in getattr(args, "map", [])]
+    if getattr(args, "signing_key", None):
+        out.append(f"--signing-key {args.signing_key}")
+    return out
