@@ -35,7 +35,7 @@ from _results import write_json  # noqa: E402
 from gcs.config import TrajectoryConfig  # noqa: E402
 from gcs.errors import UnreachableError  # noqa: E402
 from gcs.experiments import trajectory as tr5  # noqa: E402
-from gcs.experiments.convergence import leg_seed, paper_legs, train_scenario  # noqa: E402
+from gcs.experiments.convergence import leg_seed, paper_legs  # noqa: E402
 from gcs.experiments.trap import trap_scenario  # noqa: E402
 from gcs.trajectory.qlearning import METHODS, train_leg  # noqa: E402
 
@@ -97,36 +97,45 @@ def _timed(tally: Tally, fn):
     tally.add_tour(res)
 
 
-def fig4(method: str, cfg: TrajectoryConfig, seeds: int) -> Tally:
+_CACHE: dict = {}
+
+
+def _instances(name: str, seeds: int) -> list:
+    """The scenarios of one instance set, built once for every method and ablation row:
+    a list of (grid, [(start, goal, learner seed), ...]) tours."""
+    key = (name, seeds)
+    if key not in _CACHE:
+        tours = []
+        if name == "fig4":
+            for seed in range(seeds):
+                scn = paper_legs(seed)
+                tours.append((scn.grid, [(a, b, leg_seed(seed, i)) for i, (a, b) in enumerate(scn.legs)]))
+        elif name == "fig5":
+            for n in tr5.HPS_SETS:
+                for seed in range(seeds):
+                    try:
+                        p = tr5.paper_tour(seed, n)
+                    except UnreachableError:
+                        continue
+                    tours.append((p.grid, [(p.nodes[a], p.nodes[b], tr5.leg_seed(seed, n, i))
+                                           for i, (a, b) in enumerate(p.legs)]))
+        else:
+            scn = trap_scenario()
+            for seed in range(seeds):
+                tours.append((scn.grid, [(a, b, leg_seed(seed, i)) for i, (a, b) in enumerate(scn.legs)]))
+        _CACHE[key] = tours
+    return _CACHE[key]
+
+
+def run_set(name: str, method: str, cfg: TrajectoryConfig, seeds: int) -> Tally:
+    """Train every tour of instance set ``name`` with ``method``."""
     t = Tally()
-    for seed in range(seeds):
-        scn = paper_legs(seed)
-        _timed(t, lambda: train_scenario(scn, cfg, method, seed))
+    for grid, legs in _instances(name, seeds):
+        _timed(t, lambda: [train_leg(grid, a, b, cfg, method, s) for a, b, s in legs])
     return t
 
 
-def fig5(method: str, cfg: TrajectoryConfig, seeds: int, hps_sets=tr5.HPS_SETS) -> Tally:
-    t = Tally()
-    for n in hps_sets:
-        for seed in range(seeds):
-            try:
-                p = tr5.paper_tour(seed, n)
-            except UnreachableError:
-                continue
-            _timed(t, lambda: [train_leg(p.grid, p.nodes[a], p.nodes[b], cfg, method, tr5.leg_seed(seed, n, i))
-                               for i, (a, b) in enumerate(p.legs)])
-    return t
-
-
-def trap(method: str, cfg: TrajectoryConfig, seeds: int) -> Tally:
-    t = Tally()
-    scn = trap_scenario()
-    for seed in range(seeds):
-        _timed(t, lambda: train_scenario(scn, cfg, method, seed))
-    return t
-
-
-INSTANCES = (("fig4", fig4), ("fig5", fig5), ("trap", trap))
+INSTANCES = ("fig4", "fig5", "trap")
 
 
 def line(name: str, d: dict) -> str:
@@ -138,11 +147,11 @@ def line(name: str, d: dict) -> str:
 
 def bench_methods(seeds: int, cfg: TrajectoryConfig) -> dict:
     out: dict = {}
-    for inst, fn in INSTANCES:
+    for inst in INSTANCES:
         print(f"\n{inst} instances, {cfg.episodes} episodes, {seeds} seeds:", flush=True)
         out[inst] = {}
         for method in METHODS:
-            d = fn(method, cfg, seeds).as_dict()
+            d = run_set(inst, method, cfg, seeds).as_dict()
             out[inst][method] = d
             print(line(method, d), flush=True)
     return out
@@ -152,7 +161,7 @@ def bench_ablation(seeds: int) -> dict:
     out: dict = {}
     for name, change in ABLATION:
         cfg = dataclasses.replace(TrajectoryConfig(), **change)
-        row = {inst: fn("qlutp*", cfg, seeds).as_dict() for inst, fn in INSTANCES}
+        row = {inst: run_set(inst, "qlutp*", cfg, seeds).as_dict() for inst in INSTANCES}
         out[name] = row
         print(f"  {name:52s} " + "  ".join(
             f"{inst} legs {d['legs_optimal']}/{d['legs']} tours {d['tours_optimal']}/{d['tours']}"
