@@ -47,10 +47,11 @@ def main() -> int:
     args = ap.parse_args()
     result: dict = {"seeds": args.seeds, "sweeps": {}}
     with tempfile.TemporaryDirectory() as tmp:
-        for name, (cmd, csv_name, tasks) in sweeps(args.seeds).items():
-            serial = timed_run(cmd, Path(tmp) / "serial")
-            jobs2 = timed_run(cmd + ["--jobs", "2"], Path(tmp) / "jobs2")
-            same = (Path(tmp) / "serial" / csv_name).read_bytes() == (Path(tmp) / "jobs2" / csv_name).read_bytes()
+        for k, (name, (cmd, csv_name, tasks)) in enumerate(sweeps(args.seeds).items()):
+            a, b = Path(tmp) / f"{k}-serial", Path(tmp) / f"{k}-jobs2"
+            serial = timed_run(cmd, a)
+            jobs2 = timed_run(cmd + ["--jobs", "2"], b)
+            same = (a / csv_name).read_bytes() == (b / csv_name).read_bytes()
             result["sweeps"][name] = {"tasks": tasks, "serial_s": serial, "jobs2_s": jobs2, "identical": same}
             print(f"{name:45s} {tasks:3d} tasks  serial {serial:7.1f} s  --jobs 2 {jobs2:7.1f} s  "
                   f"speed-up x{serial / jobs2:.2f}  identical CSV: {same}", flush=True)

@@ -1,4 +1,4 @@
-"""Writing a :class:`~gcs.plan.SwarmPlan` to its output directory (DESIGN.md §4).
+"""Writing a :class:`~gcs.plan.SwarmPlan` to its output directory (docs/output-files.md).
 
 ``DIR/uav<sysid>.waypoints`` and ``DIR/uav<sysid>.plan`` per UAV (``uav<sysid>_s<k>.*`` per
 sortie k when the plan needs several, :mod:`gcs.sortie_files`),
@@ -21,7 +21,8 @@ from . import __version__
 from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
-from .output import atomic_directory
+from .output import reserve_dir
+from .footprint import GUARD_M, inscribed_radius_m, served_by
 from .radio import a2a_range_m
 from .sortie_files import mission_file
 
@@ -52,6 +53,32 @@ def _leg_entry(leg) -> dict:
     return out
 
 
+def served(plan):
+    """Who serves each GU as flown: (visit (M,) 1-based or 0, sysid (M,) or 0, slant_m (M,)), and the
+    (H, S, 3) serving stations in visiting order."""
+    dep, hover = plan.deployment, plan.hover
+    order = list(plan.hp_order)
+    cells = None if (dep.cells < 0).any() else dep.cells[order]
+    stations = dep.model.stations(dep.hps_m[order], cells)
+    hp, st, slant = served_by(plan.site.users, stations, hover.d_jm - GUARD_M)
+    sysids = np.array(plan.formation.sysids)[list(hover.servers)]
+    return (np.where(hp >= 0, hp + 1, 0), np.where(st >= 0, sysids[np.maximum(st, 0)], 0), slant), stations
+
+
+def _coverage(plan) -> dict:
+    dep, hover, cfg = plan.deployment, plan.hover, plan.config
+    (visit, sysid, slant), stations = served(plan)
+    ups = sorted({_r(z) for z in stations[:, :, 2].ravel()})
+    gus = [{"gu": m, "served": bool(visit[m] > 0), "hp": int(visit[m]) or None, "sysid": int(sysid[m]) or None,
+            "slant_m": _r(slant[m]) if np.isfinite(slant[m]) else None} for m in range(len(visit))]
+    return {"model": "flown", "radius_m": _r(plan.radius_m), "radius_altitude_m": _r(plan.coverage_alt_m),
+            "rate": _r(dep.coverage.rate, 6), "threshold": cfg.deploy.threshold,
+            "users": int(len(plan.site.users)), "covered": int(dep.coverage.covered_count),
+            "served": int(dep.coverage.covered_count), "altitude_m": _r(plan.coverage_alt_m),
+            "station_altitudes_m": ups, "d_jm_m": _r(hover.d_jm), "guard_m": GUARD_M,
+            "radius_cap_m": cfg.radio.radius_m, "method": dep.method, "served_by": gus}
+
+
 def _legs(route) -> list[dict]:
     return [_leg_entry(leg) for leg in route.legs]
 
@@ -61,7 +88,7 @@ def _return(sortie) -> str:
 
 
 def manifest(plan) -> dict:
-    """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning).
+    """The manifest; every field is described in docs/output-files.md.
 
     Several sorties: ``uavs[]`` keeps what they share and ``sorties[]`` lists each one's HPs,
     route and files (:mod:`gcs.sortie_files`).
@@ -70,6 +97,9 @@ def manifest(plan) -> dict:
     multi = len(plan.sorties) > 1
     hps = dep.hps_m[list(plan.hp_order)]
     hp_ll = _lonlat(plan, hps)
+    _, stations = served(plan)
+    hp_r = [_r(inscribed_radius_m(st - np.array([*hp[:2], 0.0]), plan.hover.d_jm - GUARD_M))
+            for st, hp in zip(stations, hps)]
     uavs = []
     for u in range(f.size):
         e, n, up = (float(v) for v in f.offsets_m[u])
@@ -89,11 +119,9 @@ def manifest(plan) -> dict:
         "format": MANIFEST_FORMAT,
         "generator": f"gcs {__version__}",
         "home": {"lat": _r(plan.site.home_lat, 8), "lon": _r(plan.site.home_lon, 8)},
-        "coverage": {"radius_m": _r(plan.radius_m), "rate": _r(dep.coverage.rate, 6),
-                     "threshold": cfg.deploy.threshold, "users": int(len(plan.site.users)),
-                     "covered": int(dep.coverage.covered_count), "altitude_m": _r(plan.coverage_alt_m),
-                     "method": dep.method},
-        "hovering_points": [{"lat": p[1], "lon": p[0], "alt_m": p[2]} for p in hp_ll],
+        "coverage": _coverage(plan),
+        "hovering_points": [{"lat": p[1], "lon": p[0], "alt_m": p[2], "radius_m": r}
+                            for p, r in zip(hp_ll, hp_r)],
         "limits": {"alt_min_m": cfg.grid.alt_min_m, "alt_max_m": cfg.grid.alt_max_m,
                    "a2a_range_m": _r(a2a_range_m(cfg.radio)), "a2a_margin_m": f.a2a_margin_m,
                    "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m},
@@ -188,19 +216,32 @@ def plan_geojson(plan) -> dict:
                           "geometry": {"type": "LineString", "coordinates": _lonlat(plan, s.paths_m[u])}})
         feats.append({"type": "Feature", "properties": {"kind": "launch", "sysid": f.sysids[u]},
                       "geometry": {"type": "Point", "coordinates": _lonlat(plan, plan.spots_m[u])[0]}})
-    rank = 0
-    for k, s in enumerate(plan.sorties):
-        tag = {"sortie": k + 1} if multi else {}
-        for i in s.hps:
-            rank += 1
-            hp = plan.deployment.hps_m[i]
-            circle = shapely.buffer(shapely.points(hp[:2]), plan.radius_m, quad_segs=16)
-            ring = np.asarray(circle.exterior.coords)
-            feats.append({"type": "Feature", "properties": {"kind": "hp", "visit": rank, "alt_m": _r(hp[2]), **tag},
-                          "geometry": {"type": "Point", "coordinates": _lonlat(plan, hp[:2])[0]}})
-            feats.append({"type": "Feature", "properties": {"kind": "coverage", "visit": rank,
-                                                            "radius_m": _r(plan.radius_m), **tag},
-                          "geometry": {"type": "Polygon", "coordinates": [_lonlat(plan, ring)]}})
+    (visit, sysid, slant), stations = served(plan)
+    d = plan.hover.d_jm - GUARD_M
+    which = [k + 1 for k, so in enumerate(plan.sorties) for _ in so.hps]
+    for rank, i in enumerate(plan.hp_order):
+        tag = {"sortie": which[rank]} if multi else {}
+        hp = plan.deployment.hps_m[i]
+        discs = [shapely.buffer(shapely.points(st[:2]), float(np.sqrt(d * d - st[2] ** 2)), quad_segs=16)
+                 for st in stations[rank] if np.isfinite(st).all() and st[2] < d]
+        union = shapely.union_all(discs)
+        rings = [np.asarray(g.exterior.coords) for g in getattr(union, "geoms", [union])]
+        feats.append({"type": "Feature", "properties": {"kind": "hp", "visit": rank + 1, "alt_m": _r(hp[2]), **tag},
+                      "geometry": {"type": "Point", "coordinates": _lonlat(plan, hp[:2])[0]}})
+        feats.append({"type": "Feature", "properties": {"kind": "coverage", "visit": rank + 1,
+                                                        "radius_m": _r(inscribed_radius_m(
+                                                            stations[rank] - np.array([*hp[:2], 0.0]), d)),
+                                                        "model": "flown: union of the tails' A2G discs", **tag},
+                      "geometry": {"type": "MultiPolygon", "coordinates": [[_lonlat(plan, r)] for r in rings]}})
+        for s, st in zip(np.array(f.sysids)[list(plan.hover.servers)], stations[rank]):
+            feats.append({"type": "Feature", "properties": {"kind": "station", "visit": rank + 1,
+                                                            "sysid": int(s), "alt_m": _r(st[2]), **tag},
+                          "geometry": {"type": "Point", "coordinates": _lonlat(plan, st[:2])[0]}})
+    for m, xy in enumerate(plan.site.users):
+        feats.append({"type": "Feature", "properties": {"kind": "gu", "gu": m, "served": bool(visit[m] > 0),
+                                                        "hp": int(visit[m]) or None, "sysid": int(sysid[m]) or None,
+                                                        "slant_m": _r(slant[m]) if np.isfinite(slant[m]) else None},
+                      "geometry": {"type": "Point", "coordinates": _lonlat(plan, xy)[0]}})
     return {"type": "FeatureCollection", "features": feats}
 
 
@@ -208,20 +249,27 @@ def _dumps(obj) -> str:
     return json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes) -> list[str]:
-    """Write every file of the plan into ``out_dir`` atomically; returns the file names written."""
-    names = []
-    with atomic_directory(out_dir) as tmp:
-        multi = len(plan.sorties) > 1
-        for k, sortie in enumerate(plan.sorties):
-            for u, m in enumerate(sortie.missions):
-                sysid = plan.formation.sysids[u]
-                wp, qgc = (mission_file(sysid, k + 1 if multi else None, ext) for ext in ("waypoints", "plan"))
-                (tmp / wp).write_text(format_waypoints(m), encoding="utf-8", newline="")
-                (tmp / qgc).write_text(format_plan(m), encoding="utf-8", newline="")
-                names += [wp, qgc]
-        (tmp / "manifest.json").write_text(_dumps(manifest(plan)), encoding="utf-8")
-        (tmp / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
-        (tmp / "site.geojson").write_bytes(site_bytes)
-        names += ["manifest.json", "plan.geojson", "site.geojson"]
-    return names
+def write_plan_files(plan, folder: str | Path, site_bytes: bytes) -> list[str]:
+    """Write every file of the plan into the (reserved, empty) ``folder``; returns the file names."""
+    folder, names = Path(folder), []
+    multi = len(plan.sorties) > 1
+    for k, sortie in enumerate(plan.sorties):
+        for u, m in enumerate(sortie.missions):
+            sysid = plan.formation.sysids[u]
+            wp, qgc = (mission_file(sysid, k + 1 if multi else None, ext) for ext in ("waypoints", "plan"))
+            (folder / wp).write_text(format_waypoints(m), encoding="utf-8", newline="")
+            (folder / qgc).write_text(format_plan(m), encoding="utf-8", newline="")
+            names += [wp, qgc]
+    (folder / "manifest.json").write_text(_dumps(manifest(plan)), encoding="utf-8")
+    (folder / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
+    (folder / "site.geojson").write_bytes(site_bytes)
+    return names + ["manifest.json", "plan.geojson", "site.geojson"]
+
+
+def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes, *, force: bool = False) -> list[str]:
+    """Write every file of the plan into ``out_dir`` atomically; returns the file names written.
+
+    ``out_dir`` may replace only an earlier plan (or anything with ``force``): :func:`gcs.output.reserve_dir`.
+    """
+    with reserve_dir(out_dir, force=force) as tmp:
+        return write_plan_files(plan, tmp, site_bytes)

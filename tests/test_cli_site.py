@@ -63,11 +63,11 @@ def test_site_summary_of_each_example_exits_0_with_every_line(capsys, site, flag
     code, out, err = _run(capsys, "site", str(site), *flags)
     assert code == 0 and err == ""
     lines = {line.split()[0]: line for line in out.splitlines()}
-    assert {"site", "home", "area", "users", "obstacles", "no-fly", "grid", "radio"} <= set(lines)
+    assert {"site", "home", "area", "users", "obstacles", "no-fly", "grid", "radio", "coverage"} <= set(lines)
     assert lines["users"].split()[-1] == str(users)
     assert lines["obstacles"].split()[1] == str(obstacles)
     assert lines["no-fly"].split()[-1] == str(nofly)
-    assert "km²" in lines["area"] and "cubes of" in lines["grid"] and "r_s" in lines["radio"]
+    assert "km²" in lines["area"] and "cubes of" in lines["grid"] and "r_s" in lines["coverage"]
     assert "warning" not in out
 
 
@@ -150,12 +150,14 @@ def test_unparsable_flag_value_exits_2_naming_the_flag(capsys):
     assert "argument --cell: invalid float value: 'abc'" in capsys.readouterr().err
 
 
-def test_debug_shows_the_traceback_of_a_user_error(tmp_path, paper_doc):
+def test_debug_shows_the_traceback_of_a_user_error_and_keeps_the_exit_code(tmp_path, paper_doc, capsys):
     doc = copy.deepcopy(paper_doc)
     doc["features"] = [f for f in doc["features"] if f["properties"]["role"] != "area"]
-    from gcs.errors import SiteError
-    with pytest.raises(SiteError, match="role 'area'"):
-        main(["--debug", "site", str(_write(tmp_path, doc))])
+    for argv in (["--debug", "site", str(_write(tmp_path, doc))], ["site", str(_write(tmp_path, doc)), "--debug"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" in err and "SiteError" in err
+        assert err.splitlines()[-1].startswith("gcs: error: ") and "role 'area'" in err.splitlines()[-1]
 
 
 def test_scenario_into_a_missing_folder_exits_2_and_writes_nothing(tmp_path, capsys):

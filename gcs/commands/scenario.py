@@ -6,13 +6,14 @@ import argparse
 import json
 
 from ..output import write_atomic
+from ..wording import count
 
 
 def add_parser(sub) -> None:
     from ..scenario import DEFAULT_LAT, DEFAULT_LON
 
     p = sub.add_parser("scenario", help="write a synthetic site GeoJSON (the paper's scenario)",
-                       description="Write the paper's Section IV scenario as a site (DESIGN.md §2): a "
+                       description="Write the paper's Section IV scenario as a site (docs/site-input.md): a "
                                    "2000 m × 2000 m area, GUs from a seeded Poisson point process, seeded "
                                    "random buildings (some above the 120–180 m band, some inside it, most "
                                    "below), one or two no-fly zones and a free home point.")
@@ -43,5 +44,5 @@ def run(args: argparse.Namespace) -> int:
         band = sum(120.0 <= o.height_m <= 180.0 for o in site.obstacles)
         print(f"wrote {args.out}: area {site.area.area / 1e6:.3f} km², {len(site.users)} users, "
               f"{len(site.obstacles)} buildings ({tall} above 180 m, {band} in 120–180 m), "
-              f"{len(site.nofly)} no-fly zone(s), home {site.home_lat:.7f},{site.home_lon:.7f}")
+              f"{count(len(site.nofly), 'no-fly zone')}, home {site.home_lat:.7f},{site.home_lon:.7f}")
     return 0

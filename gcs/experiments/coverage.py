@@ -32,7 +32,7 @@ import numpy as np
 
 from ..output import write_atomic
 from ..progress import ProgressBar
-from ._args import check_seeds
+from ._args import add_out_flags, check_seeds, reserve_out
 from ._parallel import add_parallel_args, run_tasks
 from ..config import DeployConfig
 from ..deploy import coverage_sweep, required_covered
@@ -40,6 +40,7 @@ from ..deploy import coverage_sweep, required_covered
 CSV_COLUMNS = ("method", "users", "hps", "seed", "rate")
 SUMMARY_COLUMNS = ("method", "users", "runs", "rate_at_6", "hps_to_90", "unreached", "exact_hps_to_90")
 METHODS = ("kmeans", "greedy", "exact")
+FILES = ("coverage.csv", "coverage.png", "summary.csv")
 SIDE_M = 2000.0
 RADIUS_M = 500.0
 USERS = (30, 35, 40, 45, 50)
@@ -169,8 +170,12 @@ def plot(path: Path, rows, methods, users=USERS, n_max: int = N_MAX) -> None:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``coverage`` under ``gcs experiment``."""
     p = subparsers.add_parser("coverage", help="Fig. 3: coverage rate vs number of HPs, per method",
-                              description=__doc__.split("\n\n")[1] if __doc__ else None)
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+                              description="Fig. 3: run the paper's scenario (a 2000 m x 2000 m area, r_s = 500 m, "
+                                          "M = 30, 35, 40, 45, 50 GUs from a Poisson point process, N = 1 to 10 "
+                                          "HPs) for seeds 0 to S-1 and write DIR/coverage.csv (method, users, hps, "
+                                          "seed, rate), DIR/coverage.png (mean coverage rate against N) and "
+                                          "DIR/summary.csv (mean rate at N = 6, mean HPs to reach 90 %), atomically.")
+    add_out_flags(p)
     p.add_argument("--seeds", type=int, default=20, metavar="S", help="seeds 0..S-1 per M (default 20)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), metavar="METHOD",
                    help="HP methods among kmeans, greedy, exact (default: all three)")
@@ -185,14 +190,15 @@ def run(args: argparse.Namespace) -> int:
     check_seeds(args)
     methods = list(dict.fromkeys(args.methods))
     quiet = getattr(args, "quiet", False)
-    bar = ProgressBar("coverage", len(USERS) * args.seeds, "runs", quiet=quiet, eta=True)
-    rows, fewest = coverage_runs(methods, seeds=args.seeds, jobs=args.jobs, dask=args.dask, bar=bar)
-    bar.close()
-    summary = summarise(rows, fewest, methods)
+    with reserve_out(args, "coverage", FILES) as tmp:
+        bar = ProgressBar("coverage", len(USERS) * args.seeds, "runs", quiet=quiet, eta=True)
+        rows, fewest = coverage_runs(methods, seeds=args.seeds, jobs=args.jobs, dask=args.dask, bar=bar)
+        bar.close()
+        summary = summarise(rows, fewest, methods)
+        write_csv(tmp / "coverage.csv", rows)
+        write_summary(tmp / "summary.csv", summary)
+        plot(tmp / "coverage.png", rows, methods)
     out = Path(args.out)
-    write_csv(out / "coverage.csv", rows)
-    write_summary(out / "summary.csv", summary)
-    plot(out / "coverage.png", rows, methods)
     if not quiet:
         print(f"{'method':<8} {'M':>4} {'Υ at N=6':>9} {'HPs to 90%':>11} {'unreached':>9} {'exact':>6}")
         for method, m, _runs, r6, h, un, ex in summary:

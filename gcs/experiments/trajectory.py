@@ -38,11 +38,11 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..config import DeployConfig, GridConfig, TrajectoryConfig
-from ..errors import ConfigError, InputError, UnreachableError
+from ..errors import ConfigError, UnreachableError
 from ..grid import Grid
 from ..output import write_atomic
 from ..progress import ProgressBar
-from ._args import check_seeds, trajectory_config
+from ._args import add_out_flags, check_seeds, reserve_out, trajectory_config
 from ._parallel import add_parallel_args, run_tasks
 from ..trajectory.qlearning import PAPER_FIGURE_METHODS as LEARNT, train_leg
 
@@ -307,8 +307,12 @@ def _hps_sets(text: str) -> tuple[int, ...]:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``trajectory`` under ``gcs experiment``."""
     p = subparsers.add_parser("trajectory", help="Fig. 5: tour length of qlearning, qlutp, qlutp*, exact",
-                              description=__doc__.split("\n\n")[1] if __doc__ else None)
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+                              description="Fig. 5: on the paper's scenario, for each seed and each HP count N, fly the "
+                                          "same K-means HPs in the same exact order with qlearning, qlutp, qlutp* "
+                                          "(40 episodes per leg, no fallback) and the exact planner, and write "
+                                          "DIR/trajectory.csv (method, hps, seed, steps, length_m, reached) and "
+                                          "DIR/trajectory.png (mean tour steps and length per method), atomically.")
+    add_out_flags(p)
     p.add_argument("--seeds", type=int, default=10, metavar="S", help="scenario seeds 0..S-1 (default 10)")
     p.add_argument("--hps-sets", type=_hps_sets, default=HPS_SETS, metavar="N,N,..",
                    help="numbers of HPs to plan for (default 4,6,8)")
@@ -324,19 +328,16 @@ def run(args: argparse.Namespace) -> int:
     check_seeds(args)
     cfg = trajectory_config(args)
     quiet = getattr(args, "quiet", False)
-    bar = ProgressBar("trajectory", args.seeds * len(args.hps_sets), "scenarios", quiet=quiet, eta=True)
-    results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, jobs=args.jobs, dask=args.dask, bar=bar)
-    bar.close()
-    if not results:
-        raise UnreachableError("experiment trajectory: no tour could be planned: " + "; ".join(skipped))
+    with reserve_out(args, "trajectory", ("trajectory.csv", "trajectory.png")) as tmp:
+        bar = ProgressBar("trajectory", args.seeds * len(args.hps_sets), "scenarios", quiet=quiet, eta=True)
+        results, skipped = trajectory_rows(args.seeds, args.hps_sets, cfg, jobs=args.jobs, dask=args.dask,
+                                           bar=bar)
+        bar.close()
+        if not results:
+            raise UnreachableError("experiment trajectory: no tour could be planned: " + "; ".join(skipped))
+        write_csv(tmp / "trajectory.csv", results)
+        plot(tmp / "trajectory.png", results)
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot create the directory ({exc.strerror}); choose a writable path") \
-            from None
-    write_csv(out / "trajectory.csv", results)
-    plot(out / "trajectory.png", results)
     if not quiet:
         for note in skipped:
             print(f"warning: skipped {note}", file=sys.stderr)
