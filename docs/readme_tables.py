@@ -122,9 +122,11 @@ def fig5() -> str:
 
 def route_bound() -> str:
     r = _json("route_bound.json")
-    out = ["| sites | count | route ÷ bound, worst | median | best |", "|---|---|---|---|---|"]
+    out = ["| sites | count | flown ÷ bound, worst | median | best | within 2 % | flown on the exact geometry |",
+           "|---|---|---|---|---|---|---|"]
     for name, d in r["groups"].items():
-        out.append(f"| {name} | {d['count']} | {d['worst']:.4f} | {d['median']:.4f} | {d['best']:.4f} |")
+        out.append(f"| {name} | {d['count']} | {d['worst']:.4f} | {d['median']:.4f} | {d['best']:.4f} | "
+                   f"{d['within_2pct']}/{d['count']} | {d['flown_exact']}/{d['count']} |")
     return "\n".join(out)
 
 

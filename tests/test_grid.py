@@ -180,7 +180,8 @@ def test_free_cubes_keep_the_clearance_and_blocked_cubes_are_near_an_obstacle(pa
         ok_centre = (shapely.distance(centres, fp) >= clearance) | (z >= h + clearance)
         ok_square = (shapely.distance(cubes, fp) >= clearance * (1 - 1e-9)) | ~below
         assert np.all(ok_centre[~blocked]) and np.all(ok_square[~blocked])
-        near_any |= below & (shapely.distance(cubes, fp) <= clearance * 1.005 + 1e-6)
+        # the dilation circumscribes GEOS's arcs: at most clearance / cos(3π/64) (grid._dilate)
+        near_any |= below & (shapely.distance(cubes, fp) <= clearance / math.cos(3 * math.pi / 64) + 1e-6)
     assert np.all(near_any[blocked])                             # no cube blocked without cause
 
 
