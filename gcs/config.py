@@ -89,8 +89,9 @@ class DeployConfig:
                               doc="generate this many GUs (Poisson point process) when the site has none")
     search_radius_m: float | None = _spec(None, lo=0.0, hi=1e6, lo_open=True, optional=True,
                                           doc="how far a blocked K-means HP may be moved (m; default r_s)")
-    time_limit_s: float = _spec(10.0, lo=0.0, hi=86400.0, lo_open=True,
-                                doc="time limit of each exact (MILP) HP programme (s)")
+    time_limit_s: float = _spec(30.0, lo=0.0, hi=86400.0, lo_open=True,
+                                doc="time budget of the whole HP search (s): coverage matrix, heuristic, bound "
+                                    "and exact programme")
 
 
 @dataclass(frozen=True)
