@@ -35,10 +35,9 @@ def launch_reach_m(formation, swarm_cfg) -> float:
     """Farthest (m) any launch spot may stand from home (the row's far end, or the given spots)."""
     if swarm_cfg.launch_spots_m is not None:
         return float(max(math.hypot(e, n) for e, n in swarm_cfg.launch_spots_m))
-    radius = float(np.max(np.hypot(formation.offsets_m[:, 0], formation.offsets_m[:, 1])))
     d0 = swarm_cfg.launch_distance_m
     if d0 is None:
-        d0 = radius + swarm_cfg.launch_spacing_m
+        d0 = _radius_m(formation) + swarm_cfg.launch_spacing_m
     return float(d0 + (formation.size - 1) * swarm_cfg.launch_spacing_m)
 
 
@@ -101,3 +100,23 @@ def outside_share(paths, area: BaseGeometry) -> float:
         total += line.length
         outside += shapely.difference(line, area).length
     return outside / total if total > 0 else 0.0
+
+
+def plan_limits(site, cfg, formation):
+    """(launch zone, flight boundary or None), local metres (gcs/boundary.py)."""
+    reach = launch_reach_m(formation, cfg.swarm) + _radius_m(formation) + cfg.grid.cell_m * math.sqrt(2)
+    zone = launch_zone(site.area, reach)
+    return zone, flight_boundary(site.area, cfg.site.boundary, zone)
+
+
+def boundary_notes(site, paths, fence) -> tuple[str, ...]:
+    """With no flight boundary, a warning when more than 1 % of the flights lies outside the area."""
+    share = outside_share(paths, site.area)
+    if fence is not None or share <= 0.01:
+        return ()
+    return (f"{100 * share:.0f} % of the flown distance lies outside the area (--boundary none); "
+            "--boundary area keeps every UAV inside it",)
+
+
+def _radius_m(formation) -> float:
+    return float(np.max(np.hypot(formation.offsets_m[:, 0], formation.offsets_m[:, 1])))

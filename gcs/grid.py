@@ -284,25 +284,58 @@ def _close_outside(top: np.ndarray, inside, x0: float, y0: float, cell_m: float)
         top[i[out], j[out]] = np.inf
 
 
+def _ground(site, grid_cfg: GridConfig, x0: float, y0: float, nx: int, ny: int):
+    """Terrain bounds per cell (m above home's ground, gcs/terrain.py): (highest within the clearance,
+    raised by the stack depth; highest under the cell; lowest under the cell)."""
+    t, grow, depth = site.terrain, site.terrain_grow_m, site.terrain_raise_m
+    c = grid_cfg.cell_m
+    clear = t.cell_extreme(x0, y0, nx, ny, c, grow + grid_cfg.clearance_m) + depth
+    floor = t.cell_extreme(x0, y0, nx, ny, c, grow)
+    low = t.cell_extreme(x0, y0, nx, ny, c, grow, highest=False)
+    return clear, floor, low
+
+
+def _terrain_layers(grid_cfg: GridConfig, cell_m: float, ground) -> np.ndarray:
+    """Layers alt_min + k·Δl from the band's floor over the lowest ground to its top over the highest."""
+    _clear, floor, low = ground
+    k0 = math.floor(float(floor.min()) / cell_m + _EPS)
+    k1 = math.floor((grid_cfg.alt_max_m - grid_cfg.alt_min_m + float(low.max())) / cell_m + _EPS)
+    return grid_cfg.alt_min_m + np.arange(k0, max(k0, k1) + 1) * cell_m
+
+
 def build_grid(site, grid_cfg: GridConfig, *, extra_margin_m: float = 0.0, cover=None, inside=None) -> Grid:
     """Voxelise ``site`` into a :class:`Grid`, eq. (1)-(2) (layout and blocking rule: module docstring).
 
     ``cover`` (a shape, local metres) is spanned by the grid too (the launch zone);
     cells not wholly ``inside`` a given shape (the flight boundary) are closed like a no-fly zone.
+    With ``site.terrain`` the ground is an obstacle too (ceiling: its highest point within the
+    clearance, plus the clearance), the band [alt_min, alt_max] is above the ground (a cube is
+    blocked below alt_min over the cell's highest ground and above alt_max over its lowest), and
+    the layers span the band over all the ground of the grid.
     Raises :class:`GridTooLargeError` (before allocating) when the estimate
     exceeds ``grid_cfg.max_memory_mb``, naming a Δl that would fit.
     """
     cell = grid_cfg.cell_m
     x0, y0, lx, ly = _extent(site, grid_cfg, extra_margin_m, cover)
     z = _layers(grid_cfg, cell)
-    shape = (_count(lx, cell), _count(ly, cell), len(z))
+    nx, ny = _count(lx, cell), _count(ly, cell)
+    ground = _ground(site, grid_cfg, x0, y0, nx, ny) if getattr(site, "terrain", None) is not None else None
+    if ground is not None:
+        z = _terrain_layers(grid_cfg, cell, ground)
+    shape = (nx, ny, len(z))
     _check_memory(shape, lx, ly, grid_cfg)
     top = np.full(shape[:2], -np.inf)
     shapes, values = _volumes(site, grid_cfg.clearance_m)
     _raise_ceiling(top, shapes, values, x0, y0, cell)
     if inside is not None:
         _close_outside(top, inside, x0, y0, cell)
+    if ground is not None:
+        clear, floor, _low = ground
+        np.maximum(top, clear + grid_cfg.clearance_m, out=top)
+        np.maximum(top, floor + grid_cfg.alt_min_m - cell / 2, out=top)
     blocked = top[:, :, None] > (z - cell / 2)[None, None, :]
+    if ground is not None:   # the band's top is above the lowest ground of the cell
+        blocked |= z[None, None, :] > ground[2][:, :, None] + grid_cfg.alt_max_m + _EPS
     for a in (z, top, blocked):
         a.setflags(write=False)
     return Grid(x0=float(x0), y0=float(y0), cell_m=float(cell), z_m=z, top_m=top, blocked=blocked)

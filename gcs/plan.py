@@ -23,18 +23,18 @@ import numpy as np
 import shapely
 from shapely.geometry import Point
 
-from .boundary import check_inside, flight_boundary, launch_reach_m, launch_zone, outside_share
+from .boundary import boundary_notes, check_inside, plan_limits
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
-from .errors import EnduranceError, PlanningError, SafetyError, UnreachableError
+from .errors import ConfigError, EnduranceError, PlanningError, SafetyError, UnreachableError
 from .grid import Grid, build_grid
-from .mission.build import build_mission
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
 from .radio import a2a_range_m, swarm_radius_m
 from .route import Route, plan_route
 from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
+from .terrain import grounded, spot_ground_m, uav_mission
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, launch_spots, swarm_paths, tracks_for)
 from .trajectory.search import cube_graph, distances_from, pairwise_costs
@@ -127,28 +127,31 @@ def planning_site(site: Site, formation: Formation, cell_m: float) -> Site:
     obstacles = tuple(dataclasses.replace(o, footprint=grow(o.footprint), height_m=o.height_m + depth)
                       for o in site.obstacles)
     nofly = tuple(dataclasses.replace(z, footprint=grow(z.footprint)) for z in site.nofly)
-    return dataclasses.replace(site, obstacles=obstacles, nofly=nofly)
+    return dataclasses.replace(site, obstacles=obstacles, nofly=nofly, terrain_grow_m=max(grow_m, 0.0),
+                               terrain_raise_m=depth)
 
 
 def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
                    single_alt_m: float | None = None) -> Grid:
     lo, hi = head_alt_range_m(formation, cfg.grid)
-    if single_alt_m is not None:
+    if single_alt_m is not None and site.terrain is None:
         lo = hi = single_alt_m
     gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
     zone, fence = limits
     r = formation_radius_m(formation)
     # the head keeps the formation radius inside the boundary, so every tail stays inside it
     inside = None if fence is None else (shapely.buffer(fence, -r, quad_segs=16) if r > 0 else fence)
-    return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
+    grid = build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
                       cover=zone, inside=inside)
+    if single_alt_m is not None and site.terrain is not None:   # one level above home: close the others
+        blocked = grid.blocked.copy()
+        blocked[:, :, np.arange(grid.shape[2]) != grid.layer_of(single_alt_m)] = True
+        blocked.setflags(write=False)
+        grid = dataclasses.replace(grid, blocked=blocked)
+    return grid
 
 
-def _limits(site: Site, cfg: PlanConfig, formation: Formation):
-    """(launch zone, flight boundary or None), local metres (gcs/boundary.py)."""
-    reach = launch_reach_m(formation, cfg.swarm) + formation_radius_m(formation) + cfg.grid.cell_m * math.sqrt(2)
-    zone = launch_zone(site.area, reach)
-    return zone, flight_boundary(site.area, cfg.site.boundary, zone)
+
 
 
 def _reachable(grid: Grid, home: tuple[int, int, int]) -> Grid:
@@ -314,15 +317,20 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
+    if cfg.site.alt_frame == "terrain" and site.terrain is None:
+        raise ConfigError("site.alt_frame (--alt-frame) = 'terrain' needs a DEM (--dem FILE.tif): the altitudes "
+                          "above the ground below each waypoint come from it")
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
-    limits = _limits(site, cfg, formation)
+    limits = plan_limits(site, cfg, formation)
     # the head may fly anywhere on its grid (bbox + R), a tail R farther out: the true grid spans both
     world = build_grid(site, cfg.grid, extra_margin_m=2 * formation_radius_m(formation) + cfg.grid.cell_m,
                        cover=limits[0], inside=limits[1])
     planning = _planning_grid(site, cfg, formation, limits)
     k0 = planning.layer_of(cfg.radio.altitude_m)
     hover_alt = float(planning.z_m[k0])
-    coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
+    # the highest a UAV hovers above the ground (with a DEM the layers go higher over low ground)
+    coverage_alt = float(min(planning.z_m.max(), head_alt_range_m(formation, cfg.grid)[1])
+                         + formation.offsets_m[:, 2].max())
     radius = swarm_radius_m(coverage_alt, cfg.radio)
     home = _home_cell(planning, k0)
     tick = (lambda d, t: progress("route", d, t)) if progress else None
@@ -333,22 +341,28 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         if not exc.changes_level:
             raise SafetyError(str(exc)) from None
         # a head track that changes level can bring two stacked paths together: fly one level
-        planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
-        home = _home_cell(planning, 0)
-        dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, radius, hover_alt, tick)
-    notes = _boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
+        # (over terrain: the lowest level, from the hover layer up, over which the plan succeeds)
+        levels = [hover_alt] if site.terrain is None else [float(z) for z in planning.z_m if z >= hover_alt]
+        for n, level in enumerate(levels):
+            try:
+                planning = _planning_grid(site, cfg, formation, limits, single_alt_m=level)
+                home = _home_cell(planning, planning.layer_of(level))
+                dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world,
+                                                               planning, home, radius, level, tick)
+                break
+            except (PlanningError, _LevelSafetyError) as exc:
+                if n == len(levels) - 1:
+                    if site.terrain is None:
+                        raise
+                    kind = SafetyError if isinstance(exc, SafetyError) else type(exc)
+                    raise kind(f"over the terrain no single cruise level from {levels[0]:g} to {levels[-1]:g} m "
+                               f"above home works; at {level:g} m: {exc}") from None
+    notes = boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
                      spots, sorties, split, limits[1], notes)
 
 
-def _boundary_notes(site: Site, paths, fence) -> tuple[str, ...]:
-    """With no flight boundary, a warning when more than 1 % of the flights lies outside the area."""
-    share = outside_share(paths, site.area)
-    if fence is not None or share <= 0.01:
-        return ()
-    return (f"{100 * share:.0f} % of the flown distance lies outside the area (--boundary none); "
-            "--boundary area keeps every UAV inside it",)
+
 
 
 def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes):
@@ -367,29 +381,29 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
         spots = _launch_row(cfg, formation, whole, accept)
     except SafetyError as exc:
         raise _LevelSafetyError(str(exc)) from None
-    fence = _limits(site, cfg, formation)[1]
+    fence = plan_limits(site, cfg, formation)[1]
     sorties = []
     for k, (group, route) in enumerate(zip(groups, routes)):
         where = f"sortie {k + 1} of {len(routes)}: " if len(routes) > 1 else ""
         track = route.polyline_m
         try:
             _check_a2a_at_launch(formation, spots, track)
-            paths = swarm_paths(track, formation, spots)
+            paths = grounded(swarm_paths(track, formation, spots), spot_ground_m(site, spots))
             sep = check_separation(paths, formation)
         except SafetyError as exc:
             raise _LevelSafetyError(where + str(exc)) from None
         try:
             rtl, rtl_note = False, ""
-            if template.return_mode == "rtl":
+            if template.return_mode == "rtl" and site.terrain is None:
                 rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, track, route.hp_vertex, spots)
                 if rtl:
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
             verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
             check_inside(paths, fence, [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
             check_endurance(formation, paths, template, len(group))
-            missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
-                                           uav=formation.name(u), rtl=rtl)
-                             for u, t in enumerate(tracks_for(track, formation)))
+            missions = tuple(uav_mission(site, cfg, spots[u], g, t, route, template, autopilot, formation.name(u), rtl)
+                             for u, (t, g) in enumerate(zip(tracks_for(track, formation),
+                                                            spot_ground_m(site, spots))))
         except EnduranceError as exc:
             raise EnduranceError(where + str(exc), exc.excess_s) from None
         except SafetyError as exc:
@@ -397,6 +411,9 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
         hps = tuple(group[v - 1] - 1 for v in route.order[1:])
         sorties.append(Sortie(hps, route, tuple(paths), sep, missions, rtl_note))
     return spots, tuple(sorties)
+
+
+
 
 
 def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, track: np.ndarray,

@@ -58,8 +58,9 @@ class Obstacle:
 
     index: int                 # feature index in the source file
     footprint: BaseGeometry    # Polygon / MultiPolygon, local metres
-    height_m: float            # metres above home
+    height_m: float            # top, metres above home's ground (with a DEM: its height + its own ground)
     name: str = ""
+    ground_m: float = 0.0      # the ground it stands on, metres above home's ground (gcs/terrain.py)
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,9 @@ class Site:
     area_name: str = ""
     warnings: tuple[str, ...] = ()        # e.g. "3 users outside the area were dropped"
     users_generated: bool = False         # True when the GUs come from the seeded PPP (users=N)
+    terrain: object = None                # gcs.terrain.Terrain (--dem) or None: flat ground at home's level
+    terrain_grow_m: float = 0.0           # planning grid: the ground is read this much around each cell
+    terrain_raise_m: float = 0.0          # planning grid: and raised by this (the formation's stack depth)
 
 
 @dataclass(frozen=True)

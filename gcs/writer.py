@@ -68,7 +68,7 @@ def manifest(plan) -> dict:
         if not multi:
             entry.update(_sortie_uav(plan, plan.sorties[0], u, None))
         entry.update({"offset_m": {"east": _r(e), "north": _r(n), "up": _r(up)},
-                      "launch": {"lat": _r(lat, 8), "lon": _r(lon, 8)},
+                      "launch": {"lat": _r(lat, 8), "lon": _r(lon, 8), **_launch_elevation(plan, u)},
                       "cruise_alt_m": _r(plan.sorties[0].route.polyline_m[0, 2] + up)})
         if not multi:
             entry["items"] = len(plan.sorties[0].missions[u].items)
@@ -100,6 +100,7 @@ def manifest(plan) -> dict:
                     "return_note": first.return_note if not multi else ""},
         "radio": dataclasses.asdict(cfg.radio),
         "boundary": boundary(plan),
+        "terrain": terrain(plan),
         "seed": cfg.seed,
         "uavs": uavs,
     }
@@ -144,6 +145,27 @@ def _sortie_section(plan, k: int) -> dict:
 
 
 # ---------------------------------------------------------------------------
+
+
+DEM_FILE = "dem.tif"
+
+
+def _launch_elevation(plan, u: int) -> dict:
+    """The launch spot's ground (m AMSL) and its height above home's ground, with a DEM."""
+    t = plan.site.terrain
+    if t is None:
+        return {}
+    g = float(t.ground_m(*plan.spots_m[u])[0])
+    return {"alt_amsl_m": _r(g + t.home_amsl_m) + 0.0, "ground_above_home_m": _r(g) + 0.0}
+
+
+def terrain(plan) -> dict | None:
+    """The DEM the plan was made over (copied into the directory as dem.tif), or None on flat ground."""
+    t = plan.site.terrain
+    if t is None:
+        return None
+    return {"dem": DEM_FILE, "source": Path(t.path).name, "home_amsl_m": _r(t.home_amsl_m),
+            "alt_frame": plan.config.site.alt_frame}
 
 
 def boundary(plan) -> dict:
@@ -214,4 +236,7 @@ def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes) -> list[str]:
         (tmp / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
         (tmp / "site.geojson").write_bytes(site_bytes)
         names += ["manifest.json", "plan.geojson", "site.geojson"]
+        if plan.site.terrain is not None:
+            (tmp / DEM_FILE).write_bytes(Path(plan.site.terrain.path).read_bytes())
+            names.append(DEM_FILE)
     return names

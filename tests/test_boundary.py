@@ -6,8 +6,6 @@ written ``.waypoints`` and redoes the geometry with its own pyproj + shapely cod
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import re
@@ -19,6 +17,7 @@ import shapely
 from pyproj import CRS, Transformer
 from shapely.geometry import LineString, Polygon, mapping, shape
 
+from dem_helpers import ll, run
 from gcs.boundary import check_inside
 from gcs.cli import main
 from gcs.errors import SafetyError
@@ -30,17 +29,6 @@ TO_LL = Transformer.from_crs(AEQD, "EPSG:4326", always_xy=True)
 TO_M = Transformer.from_crs("EPSG:4326", AEQD, always_xy=True)
 #: the L: two 3 km × 500 m arms meeting at the south-west corner (metres around (35 N, 139 E))
 L_AREA = Polygon([(0, 0), (3000, 0), (3000, 500), (500, 500), (500, 3000), (0, 3000)])
-
-
-def run(*argv: str) -> tuple[int, str, str]:
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(list(argv))
-    return rc, out.getvalue(), err.getvalue()
-
-
-def ll(geom):
-    return shapely.transform(geom, lambda xy: np.column_stack(TO_LL.transform(xy[:, 0], xy[:, 1])))
 
 
 def feature(role, geom, **props):

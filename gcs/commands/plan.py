@@ -24,6 +24,11 @@ FLAGS = PLAN_FLAGS + (
                                             "obstacles and no-fly zones; a warning gives the share flown outside "
                                             "the area), area, or M = the area grown by M metres; the launch zone "
                                             "around home is always allowed"),
+    ("--dem", "site", "dem", str, "ground elevation GeoTIFF, metres above mean sea level, any CRS: the band and "
+                                  "the clearance are then above the ground (default: flat ground at home's level)"),
+    ("--alt-frame", "site", "alt_frame", str, "relative (default: each UAV's altitudes above its own launch spot, "
+                                              "MAV_FRAME_GLOBAL_RELATIVE_ALT) or terrain "
+                                              "(MAV_FRAME_GLOBAL_TERRAIN_ALT, needs --dem)"),
 )
 
 
@@ -97,6 +102,10 @@ def run(args: argparse.Namespace) -> int:
     bar.message("reading the site")
     site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed,
                      repair=not args.strict)
+    if cfg.site.dem is not None:
+        from ..terrain import attach_terrain, load_terrain
+        bar.message("reading the DEM")
+        site = attach_terrain(site, load_terrain(cfg.site.dem, site.frame))
     try:
         site_bytes = Path(args.area).read_bytes()
     except OSError as exc:
