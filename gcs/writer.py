@@ -1,4 +1,4 @@
-"""Writing a :class:`~gcs.plan.SwarmPlan` to its output directory (DESIGN.md §4).
+"""Writing a :class:`~gcs.plan.SwarmPlan` to its output directory (docs/output-files.md).
 
 ``DIR/uav<sysid>.waypoints`` and ``DIR/uav<sysid>.plan`` per UAV (``uav<sysid>_s<k>.*`` per
 sortie k when the plan needs several, :mod:`gcs.sortie_files`),
@@ -21,7 +21,7 @@ from . import __version__
 from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
-from .output import atomic_directory
+from .output import reserve_dir
 from .radio import a2a_range_m
 from .sortie_files import mission_file
 
@@ -51,7 +51,7 @@ def _return(sortie) -> str:
 
 
 def manifest(plan) -> dict:
-    """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning).
+    """The manifest; every field is described in docs/output-files.md.
 
     Several sorties: ``uavs[]`` keeps what they share and ``sorties[]`` lists each one's HPs,
     route and files (:mod:`gcs.sortie_files`).
@@ -220,23 +220,31 @@ def _dumps(obj) -> str:
     return json.dumps(obj, indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes) -> list[str]:
-    """Write every file of the plan into ``out_dir`` atomically; returns the file names written."""
-    names = []
-    with atomic_directory(out_dir) as tmp:
-        multi = len(plan.sorties) > 1
-        for k, sortie in enumerate(plan.sorties):
-            for u, m in enumerate(sortie.missions):
-                sysid = plan.formation.sysids[u]
-                wp, qgc = (mission_file(sysid, k + 1 if multi else None, ext) for ext in ("waypoints", "plan"))
-                (tmp / wp).write_text(format_waypoints(m), encoding="utf-8", newline="")
-                (tmp / qgc).write_text(format_plan(m), encoding="utf-8", newline="")
-                names += [wp, qgc]
-        (tmp / "manifest.json").write_text(_dumps(manifest(plan)), encoding="utf-8")
-        (tmp / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
-        (tmp / "site.geojson").write_bytes(site_bytes)
-        names += ["manifest.json", "plan.geojson", "site.geojson"]
-        if plan.site.terrain is not None:
-            (tmp / DEM_FILE).write_bytes(Path(plan.site.terrain.path).read_bytes())
-            names.append(DEM_FILE)
+def write_plan_files(plan, folder: str | Path, site_bytes: bytes) -> list[str]:
+    """Write every file of the plan into the (reserved, empty) ``folder``; returns the file names."""
+    folder, names = Path(folder), []
+    multi = len(plan.sorties) > 1
+    for k, sortie in enumerate(plan.sorties):
+        for u, m in enumerate(sortie.missions):
+            sysid = plan.formation.sysids[u]
+            wp, qgc = (mission_file(sysid, k + 1 if multi else None, ext) for ext in ("waypoints", "plan"))
+            (folder / wp).write_text(format_waypoints(m), encoding="utf-8", newline="")
+            (folder / qgc).write_text(format_plan(m), encoding="utf-8", newline="")
+            names += [wp, qgc]
+    (folder / "manifest.json").write_text(_dumps(manifest(plan)), encoding="utf-8")
+    (folder / "plan.geojson").write_text(_dumps(plan_geojson(plan)), encoding="utf-8")
+    (folder / "site.geojson").write_bytes(site_bytes)
+    names += ["manifest.json", "plan.geojson", "site.geojson"]
+    if plan.site.terrain is not None:
+        (folder / DEM_FILE).write_bytes(Path(plan.site.terrain.path).read_bytes())
+        names.append(DEM_FILE)
     return names
+
+
+def write_plan_dir(plan, out_dir: str | Path, site_bytes: bytes, *, force: bool = False) -> list[str]:
+    """Write every file of the plan into ``out_dir`` atomically; returns the file names written.
+
+    ``out_dir`` may replace only an earlier plan (or anything with ``force``): :func:`gcs.output.reserve_dir`.
+    """
+    with reserve_dir(out_dir, force=force) as tmp:
+        return write_plan_files(plan, tmp, site_bytes)
