@@ -243,7 +243,7 @@ def check_terrain_following(site, spot_m, written: np.ndarray, at_spot, clearanc
                               f"{clearance_m:g} m clearance; use --alt-frame relative")
 
 
-def uav_mission(site, cfg, spot, ground_m, track, route, template, autopilot, uav, rtl):
+def uav_mission(site, cfg, spot, ground_m, track, hp_vertices, template, autopilot, uav, rtl, rtl_from=None):
     """One UAV's mission, altitudes relative to its own launch spot (or above terrain, gcs/terrain.py)."""
     from .mission.build import FRAME, build_mission, mavlink2
 
@@ -252,5 +252,5 @@ def uav_mission(site, cfg, spot, ground_m, track, route, template, autopilot, ua
     if cfg.site.alt_frame == "terrain":
         frame_id = mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT
         check_terrain_following(site, spot, written, at_spot, cfg.grid.clearance_m, uav)
-    return build_mission(site.frame, spot, written, route.hp_vertex, template, autopilot, uav=uav, rtl=rtl,
-                         frame_id=frame_id, spot_alts_m=at_spot, home_alt_m=home_alt)
+    return build_mission(site.frame, spot, written, hp_vertices, template, autopilot, uav=uav, rtl=rtl,
+                         rtl_from=rtl_from, frame_id=frame_id, spot_alts_m=at_spot, home_alt_m=home_alt)
