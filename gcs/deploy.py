@@ -13,10 +13,11 @@ Methods (``DeployConfig.method``, ``--hp-method``):
     * ``exact`` — minimum (partial) set cover / maximum coverage as an integer
       programme (``scipy.optimize.milp``, HiGHS) over the same candidates.
 
-The default is ``exact``: on the Fig. 3 scenarios (100 instances) it reaches
-Υ_Th = 0.9 with 4.04 HPs on average against 4.08 for greedy and 4.93 for
-K-means, in at most 0.11 s per search (bench/bench_deploy.py).  Greedy is the
-fallback for programmes too large or too slow for HiGHS (the error says so).
+The default is ``exact``: on the Fig. 3 scenarios (100 instances, docs/fig3/) it
+reaches Υ_Th = 0.9 as flown with 4.15 HPs on average against 4.23 for
+greedy and 5.28 for K-means (4.04 in the paper's disc model) — figures
+regenerated from the CSVs by docs/readme_tables.py.  Greedy is the fallback for
+programmes too large or too slow for HiGHS (the error says so).
 
 Υ counts each GU once, over all HPs (the union).  Step 13 of Algorithm 1 counts
 per cluster, which can only give less: a GU near a neighbouring centroid is

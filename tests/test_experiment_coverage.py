@@ -36,7 +36,8 @@ def test_png_and_summary_are_written_and_no_temporary_file_is_left(one_seed):
     summary = list(csv.DictReader((one_seed / "summary.csv").read_text().splitlines()))
     assert tuple(summary[0]) == cov.SUMMARY_COLUMNS
     assert len(summary) == 3 * 6                        # per method: 5 M + "all"
-    assert sorted(p.name for p in one_seed.iterdir()) == ["coverage.csv", "coverage.png", "summary.csv"]
+    assert sorted(p.name for p in one_seed.iterdir()) == ["coverage.csv", "coverage.png", "coverage_flown.csv",
+                                                          "coverage_flown.png", "summary.csv", "summary_flown.csv"]
 
 
 def test_exact_is_an_upper_bound_and_reaches_90_percent_with_the_fewest_hps(one_seed):
@@ -69,3 +70,26 @@ def test_users_follow_the_seeded_ppp_on_the_paper_square():
 def test_bad_seed_count_is_a_usage_error(tmp_path, capsys):
     assert main(["experiment", "coverage", "--out", str(tmp_path), "--seeds", "0"]) == 2
     assert "--seeds 0" in capsys.readouterr().err
+
+
+def _rates(path):
+    return {(r["method"], r["users"], r["hps"], r["seed"]): float(r["rate"])
+            for r in csv.DictReader(path.read_text().splitlines())}
+
+
+def test_the_as_flown_model_runs_the_same_instances_and_never_serves_more_than_the_paper_disc(one_seed):
+    """Every tail's ground disc lies inside the 500 m disc around its HP (89 m + 411 m at most): with the
+    same centroids (kmeans) or the optimum (exact), the served share can only be lower."""
+    disc, flown = _rates(one_seed / "coverage.csv"), _rates(one_seed / "coverage_flown.csv")
+    assert disc.keys() == flown.keys()
+    for key, v in flown.items():
+        if key[0] in ("kmeans", "exact"):
+            assert v <= disc[key] + 1e-12, key
+    assert any(v < disc[k] for k, v in flown.items())          # and the abstraction does overstate it
+
+
+def test_one_coverage_model_writes_only_its_files(tmp_path):
+    out = tmp_path / "disc"
+    assert main(["experiment", "coverage", "--out", str(out), "--seeds", "1", "--methods", "greedy",
+                 "--coverage-model", "disc", "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["coverage.csv", "coverage.png", "summary.csv"]

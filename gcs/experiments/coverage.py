@@ -18,6 +18,17 @@ A PPP conditioned on M points is M independent uniform points; the GUs of run
 every method.  "Υ at N" is, for kmeans, Algorithm 1 with N clusters; for greedy,
 its N-step result after refinement; for exact, the maximum-coverage MILP with N
 discs (grid-free, :func:`gcs.deploy.coverage_sweep`).
+
+Two coverage models (``--coverage-model disc|flown|both``, default both):
+
+* ``disc`` — the paper's abstraction: a GU is covered within r_s = 500 m
+  (horizontally) of an HP; files ``coverage.csv``, ``summary.csv``, ``coverage.png``.
+* ``flown`` — what a plan uses (gcs/footprint.py): the default swarm (head + 4
+  tails) hovering with the head at the plan's nominal altitude and the tails at
+  their service stations; a GU is served iff a tail is within d_jm (slant) of it.
+  The same instances; files ``coverage_flown.csv``, ``summary_flown.csv``,
+  ``coverage_flown.png``.  Greedy and exact choose among the translated service
+  discs' centres and pairwise intersections (a sufficient candidate set).
 """
 
 from __future__ import annotations
@@ -39,7 +50,9 @@ from ..deploy import coverage_sweep, required_covered
 CSV_COLUMNS = ("method", "users", "hps", "seed", "rate")
 SUMMARY_COLUMNS = ("method", "users", "runs", "rate_at_6", "hps_to_90", "unreached", "exact_hps_to_90")
 METHODS = ("kmeans", "greedy", "exact")
-FILES = ("coverage.csv", "coverage.png", "summary.csv")
+MODELS = ("disc", "flown")
+FILES = ("coverage.csv", "coverage.png", "summary.csv", "coverage_flown.csv", "coverage_flown.png",
+         "summary_flown.csv")
 SIDE_M = 2000.0
 RADIUS_M = 500.0
 USERS = (30, 35, 40, 45, 50)
@@ -52,13 +65,27 @@ def paper_users(m: int, seed: int, side_m: float = SIDE_M) -> np.ndarray:
     return np.random.default_rng([seed, m]).uniform(0.0, side_m, size=(m, 2))
 
 
+def flown_model():
+    """The as-flown coverage model of the default plan, grid-free → (FlownCoverage, head altitude m)."""
+    from ..config import PlanConfig
+    from ..hover import coverage_model, hover_of, nominal_head_alt_m
+    from ..radio import a2a_range_m
+    from ..swarm import build_formation
+    cfg = PlanConfig()
+    formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
+    head_alt = nominal_head_alt_m(cfg, formation)
+    return coverage_model(cfg, hover_of(cfg, formation), head_alt), head_alt
+
+
 def coverage_runs(methods, users=USERS, seeds: int = 20, n_max: int = N_MAX,
-                  base: DeployConfig | None = None, on_run=None):
+                  base: DeployConfig | None = None, on_run=None, model: str = "disc"):
     """All runs of Fig. 3 → (rows [(method, M, N, seed, rate)], fewest {(method, M, seed): N or None}).
 
     ``fewest`` is the fewest N ≤ ``base.max_hps`` whose Υ reaches 90 % (None if none does).
+    ``model``: ``disc`` (r_s = 500 m) or ``flown`` (:func:`flown_model`).
     """
     base = base or DeployConfig(threshold=THRESHOLD)
+    cover, alt = (RADIUS_M, 0.0) if model == "disc" else flown_model()
     rows, fewest = [], {}
     for m in users:
         need = required_covered(base.threshold, m)
@@ -66,11 +93,11 @@ def coverage_runs(methods, users=USERS, seeds: int = 20, n_max: int = N_MAX,
             gus = paper_users(m, seed)
             for method in methods:
                 cfg = dataclasses.replace(base, method=method)
-                rates = coverage_sweep(gus, RADIUS_M, n_max, cfg, seed)
+                rates = coverage_sweep(gus, cover, n_max, cfg, seed, altitude_m=alt)
                 rows.extend((method, m, n, seed, float(r)) for n, r in enumerate(rates, start=1))
                 counts = np.rint(rates * m).astype(int)
                 if not (counts >= need).any() and cfg.max_hps > n_max:
-                    rates = coverage_sweep(gus, RADIUS_M, cfg.max_hps, cfg, seed)
+                    rates = coverage_sweep(gus, cover, cfg.max_hps, cfg, seed, altitude_m=alt)
                     counts = np.rint(rates * m).astype(int)
                 hit = np.flatnonzero(counts >= need)
                 fewest[(method, m, seed)] = int(hit[0]) + 1 if hit.size else None
@@ -127,7 +154,7 @@ def write_summary(path: Path, summary) -> None:
                                          else str(v)))
 
 
-def plot(path: Path, rows, methods, users=USERS, n_max: int = N_MAX) -> None:
+def plot(path: Path, rows, methods, users=USERS, n_max: int = N_MAX, title: str = "") -> None:
     """DIR/coverage.png: mean Υ vs N, one line per M, one panel per method, the 90 % line (atomic)."""
     import matplotlib
     matplotlib.use("Agg")
@@ -143,7 +170,7 @@ def plot(path: Path, rows, methods, users=USERS, n_max: int = N_MAX) -> None:
             mean = [np.mean(data[(method, m, n)]) if (method, m, n) in data else np.nan for n in ns]
             ax.plot(ns, mean, marker="o", ms=3, label=f"M = {m}")
         ax.axhline(THRESHOLD, color="k", ls="--", lw=1, label="90 %")
-        ax.set_title(method)
+        ax.set_title(f"{method}{title}")
         ax.set_xlabel("number of HPs N")
         ax.set_xticks(ns)
         ax.grid(alpha=0.3)
@@ -165,29 +192,45 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=20, metavar="S", help="seeds 0..S-1 per M (default 20)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), metavar="METHOD",
                    help="HP methods among kmeans, greedy, exact (default: all three)")
+    p.add_argument("--coverage-model", dest="coverage_model", choices=("disc", "flown", "both"), default="both",
+                   help="disc: the paper's r_s = 500 m discs; flown: the tails' A2G discs at their hover stations, "
+                        "as a plan counts coverage; both (default)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
     p.set_defaults(func=run)
     return p
 
 
+def _names(model: str) -> tuple[str, str, str]:
+    suffix = "" if model == "disc" else "_flown"
+    return f"coverage{suffix}.csv", f"summary{suffix}.csv", f"coverage{suffix}.png"
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run Fig. 3 and write DIR/coverage.csv, DIR/coverage.png and DIR/summary.csv."""
+    """Run Fig. 3 in each model and write its CSV, summary and PNG (module docstring)."""
     check_seeds(args)
     methods = list(dict.fromkeys(args.methods))
     quiet = getattr(args, "quiet", False)
-    total = len(USERS) * args.seeds * len(methods)
+    models = MODELS if getattr(args, "coverage_model", "both") == "both" else (args.coverage_model,)
+    total = len(USERS) * args.seeds * len(methods) * len(models)
+    results = []
     with reserve_out(args, "coverage", FILES) as tmp:
         bar = ProgressBar("coverage", total, "runs", quiet=quiet)
-        rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=bar.tick)
+        for model in models:
+            rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=bar.tick, model=model)
+            summary = summarise(rows, fewest, methods)
+            csv_name, summary_name, png_name = _names(model)
+            write_csv(tmp / csv_name, rows)
+            write_summary(tmp / summary_name, summary)
+            plot(tmp / png_name, rows, methods, title="" if model == "disc" else " (as flown)")
+            results.append((model, rows, summary))
         bar.close()
-        summary = summarise(rows, fewest, methods)
-        write_csv(tmp / "coverage.csv", rows)
-        write_summary(tmp / "summary.csv", summary)
-        plot(tmp / "coverage.png", rows, methods)
     out = Path(args.out)
     if not quiet:
-        print(f"{'method':<8} {'M':>4} {'Υ at N=6':>9} {'HPs to 90%':>11} {'unreached':>9} {'exact':>6}")
-        for method, m, _runs, r6, h, un, ex in summary:
-            print(f"{method:<8} {m!s:>4} {r6:>9.3f} {h:>11.2f} {un:>9d} {ex:>6.2f}")
-        print(f"wrote {out / 'coverage.csv'} ({len(rows)} rows), {out / 'summary.csv'}, {out / 'coverage.png'}")
+        for model, rows, summary in results:
+            print(f"coverage model: {model}")
+            print(f"{'method':<8} {'M':>4} {'Υ at N=6':>9} {'HPs to 90%':>11} {'unreached':>9} {'exact':>6}")
+            for method, m, _runs, r6, h, un, ex in summary:
+                print(f"{method:<8} {m!s:>4} {r6:>9.3f} {h:>11.2f} {un:>9d} {ex:>6.2f}")
+            names = _names(model)
+            print(f"wrote {out / names[0]} ({len(rows)} rows), {out / names[1]}, {out / names[2]}")
     return 0
