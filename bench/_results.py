@@ -1,4 +1,4 @@
-"""Where the benchmarks write their figures: JSON files that docs/readme_tables.py renders into the README."""
+"""Where the benchmarks write their figures: JSON files that docs/trajectory_tables.py renders into the README."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ Figures printed, per method, with the paper's 40-episode budget:
     whole tour is, and the distribution of the first training episode that walked the optimum;
   * Q-updates per second of the compiled loops (whole ``train_leg`` calls, tables included);
   * time and memory to train a 6 km × 6 km site at Δl = 20 m with 12 HPs (13 legs, qlutp*).
-With ``--json FILE`` the figures are also written there; ``docs/readme_tables.py`` renders the
+With ``--json FILE`` the figures are also written there; ``docs/trajectory_tables.py`` renders the
 README's tables from that file.
 """
 
