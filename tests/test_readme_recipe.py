@@ -37,9 +37,10 @@ def test_the_readme_mock_recipe_flies_the_plan_to_landing(name, script, tmp_path
     try:
         for line in script.strip().splitlines():
             words = shlex.split(line.replace("/tmp/gcs_demo", str(demo)))
-            if words == ["kill", "%1"]:
-                mock.send_signal(signal.SIGINT)
-                mock.wait(20)
+            if words == ["kill", "%1"]:                     # what the shell's `kill` sends: SIGTERM
+                mock.send_signal(signal.SIGTERM)
+                assert mock.wait(20) == 0, "the mock did not stop on SIGTERM"
+                mock = None
                 continue
             if words[-1] == "&":
                 assert words[:3] == ["python", "-m", "sitl_mock"] and mock is None
