@@ -80,3 +80,16 @@ def test_the_grid_search_takes_the_sparse_path_with_the_same_answer(monkeypatch)
     sparse = select_hps(RING, grid, 230.0, 150.0, DeployConfig(), seed=0)
     assert sparse.n_hps == dense.n_hps and sparse.search.optimal and dense.search.optimal
     assert sparse.coverage.covered_count == dense.coverage.covered_count
+
+
+def test_the_search_shows_its_progress_stage_by_stage(monkeypatch):
+    from tests.test_deploy import RING, make_grid
+    monkeypatch.setattr(deploy_mod, "DENSE_PAIRS", 0)
+    seen = []
+    select_hps(RING, make_grid(np.zeros((50, 50))), 230.0, 150.0, DeployConfig(), seed=0,
+               progress=lambda what, done, total: seen.append((what, done, total)))
+    stages = [w for w, _, _ in seen]
+    assert stages[0] == "HP search: coverage matrix" and seen[0][2] >= 1
+    for stage in ("HP search: greedy + local search", "HP search: lower bound (LP relaxation)"):
+        assert stage in stages
+    assert seen[-1] == ("HP search", 3, 3)
