@@ -45,12 +45,13 @@ def write_site(path: Path, home_m=(300.0, 300.0), obstacles=((TOWER, 40.0),), n_
 
 # ---------------------------------------------------------------- the flights, rebuilt independently
 
-def flights_amsl(out: Path, dem: Path) -> dict[int, dict]:
+def flights_amsl(out: Path, dem: Path, flat: bool = False) -> dict[int, dict]:
     """Per UAV: its launch (lon, lat, AMSL) and the polyline flown as (lon, lat, AMSL) vertices.
 
     Item 0 (home) holds the launch spot and its elevation; frame-3 altitudes are above it; frame-10
     altitudes are above the ground below (sampled from the DEM at the waypoint); NAV_LAND descends at
-    its position.  ``terrain_agl`` lists, for frame-10 missions, the altitude above ground of each vertex
+    its position.  ``flat``: a plan made without the DEM (home item at 0 m): its altitudes are taken
+    above the DEM at its launch spot, as the autopilot would fly them.  ``terrain_agl`` lists, for frame-10 missions, the altitude above ground of each vertex
     (the autopilot follows the ground between them).
     """
     result = {}
@@ -58,6 +59,8 @@ def flights_amsl(out: Path, dem: Path) -> dict[int, dict]:
         rows = [line.split("\t") for line in wp.read_text().splitlines()[1:]]
         home = rows[0]
         lat0, lon0, alt0 = float(home[8]), float(home[9]), float(home[10])
+        if flat:
+            alt0 = float(sample_dem(dem, np.array([[lon0, lat0]]))[0])
         verts, agl = [(lon0, lat0, alt0)], [0.0]
         for r in rows[1:]:
             frame, cmd = int(r[2]), int(r[3])
@@ -122,11 +125,11 @@ def obstacle_tops(site_path: Path, dem: Path) -> list[tuple]:
     return out
 
 
-def clearance_violations(out: Path, site_path: Path, dem_file: Path) -> list[str]:
+def clearance_violations(out: Path, site_path: Path, dem_file: Path, flat: bool = False) -> list[str]:
     """Every sample of every UAV: ≥ clearance above the DEM (the climb/descent column excepted below the
     clearance above the highest ground within the clearance of its spot) and from every obstacle prism."""
     bad = []
-    for sysid, fl in flights_amsl(out, dem_file).items():
+    for sysid, fl in flights_amsl(out, dem_file, flat).items():
         pts = sampled_m(fl, dem_file)
         lon0, lat0, _ = fl["launch"]
         ground = sample_dem(dem_file, to_lonlat(pts))
@@ -162,7 +165,7 @@ def test_a_plan_over_a_ridge_keeps_the_clearance_above_the_dem_and_the_obstacle_
     # and the check is not vacuous: the same site planned as flat ground flies into the ridge
     rc, _out, err = run("plan", "--area", str(site), "--out", str(d / "flat"), "--quiet", *BAND)
     assert rc == 0, err
-    flat = clearance_violations(d / "flat", site, dem_file)
+    flat = clearance_violations(d / "flat", site, dem_file, flat=True)
     assert any("above the DEM" in v for v in flat) and any("from the obstacle" in v for v in flat)
 
 
@@ -268,3 +271,23 @@ def test_alt_frame_terrain_over_the_ridge_keeps_clear_of_the_building_along_the_
                         *BAND, "--alt-frame", "terrain")
     assert rc == 0, err
     assert clearance_violations(d / "t", site, dem_file) == []
+
+
+def test_the_review_checks_a_terrain_plan_against_its_dem_and_draws_the_ground(ridge_case, tmp_path):
+    d, site, dem_file = ridge_case
+    rc, out, _err = run("review", str(d / "p"), "--out", str(tmp_path / "r.html"))
+    assert rc == 0, out
+    assert "the ground and the obstacle heights beneath the track" in (tmp_path / "r.html").read_text()
+    # the same site planned as flat ground, reviewed over the DEM (as if it had been made with it): refused
+    flat = tmp_path / "flat"
+    assert run("plan", "--area", str(site), "--out", str(flat), "--quiet", *BAND)[0] == 0
+    man = json.loads((flat / "manifest.json").read_text())
+    (flat / "dem.tif").write_bytes(dem_file.read_bytes())
+    home = float(sample_dem(dem_file, np.array([[man["home"]["lon"], man["home"]["lat"]]]))[0])
+    man["terrain"] = {"dem": "dem.tif", "source": "ridge.tif", "home_amsl_m": home, "alt_frame": "relative"}
+    for u in man["uavs"]:
+        g = float(sample_dem(dem_file, np.array([[u["launch"]["lon"], u["launch"]["lat"]]]))[0])
+        u["launch"].update(alt_amsl_m=g, ground_above_home_m=g - home)
+    (flat / "manifest.json").write_text(json.dumps(man))
+    rc, out, _err = run("review", str(flat))
+    assert rc == 1 and "obstacles      FAIL" in out, out

@@ -42,7 +42,7 @@ from ..mission.items import command_name
 from ..mission.templates import load_template
 from ..swarm import min_path_separation_m
 from .coverage import check_a2a, check_coverage, check_link_budget, radio_config, served_users, with_floors
-from .geometry import obstacle_clearance
+from .geometry import GROUND, obstacle_clearance
 from .load import LAND_COMMANDS, C, PlanData, path_length_m, read_plan_dir
 from ..wording import count
 
@@ -106,7 +106,7 @@ def check_files(d: PlanData) -> CheckResult:
 def check_obstacles(d: PlanData, clearance) -> CheckResult:
     """Least 3D distance of every UAV's sampled path to every obstacle prism ≥ clearance_m."""
     need = d.limit("clearance_m")
-    if not d.site.obstacles:
+    if not d.site.obstacles and d.site.terrain is None:
         return CheckResult("obstacles", True, "no obstacles in the site", "")
     worst = int(np.argmin([c[0] for c in clearance]))
     dist = clearance[worst][0]
@@ -115,10 +115,13 @@ def check_obstacles(d: PlanData, clearance) -> CheckResult:
     detail = f"least clearance per UAV: {per}"
     if not ok:
         u, (dd, p, j) = d.uavs[worst], clearance[worst]
-        o = d.site.obstacles[j]
-        what = "inside" if dd <= 0 else f"{dd:.1f} m from"
-        detail = (f"{u.name} is {what} obstacle feature {o.index}{' ' + o.name if o.name else ''} "
-                  f"({o.height_m:g} m tall) at {_where(p)}; {detail}")
+        if j == GROUND:
+            detail = f"{u.name} is {dd:.1f} m above the ground (DEM) at {_where(p)}; {detail}"
+        else:
+            o = d.site.obstacles[j]
+            what = "inside" if dd <= 0 else f"{dd:.1f} m from"
+            detail = (f"{u.name} is {what} obstacle feature {o.index}{' ' + o.name if o.name else ''} "
+                      f"({o.height_m:g} m tall) at {_where(p)}; {detail}")
     return CheckResult("obstacles", ok, f"min {dist:.1f} m (uav{d.uavs[worst].sysid}), need ≥ {need:g} m", detail)
 
 
@@ -151,10 +154,13 @@ def check_altitude(d: PlanData) -> CheckResult:
     alts, bad = [], []
     for u in d.uavs:
         m = u.cruise_mask
-        z = u.nav_m[m, 2]
+        z = u.nav_m[:, 2].copy()
+        if d.site.terrain is not None:       # the band is above the ground below each item
+            z = z - d.site.terrain.ground_m(u.nav_m[:, 0], u.nav_m[:, 1])
+        agl_all, z = z, z[m]
         alts.append(z)
         for i in np.flatnonzero(m):
-            a = u.nav_m[i, 2]
+            a = agl_all[i]
             if a < lo - TOL_M or a > hi + TOL_M:
                 bad.append(f"{u.name} item {u.nav_seq[i]} ({command_name(u.nav_cmd[i])}) at {a:.1f} m")
     z = np.concatenate(alts) if alts else np.zeros(0)

@@ -38,6 +38,7 @@ LAND_COMMANDS = frozenset((C.MAV_CMD_NAV_LAND, C.MAV_CMD_NAV_VTOL_LAND))
 _RELATIVE_FRAMES = frozenset((C.MAV_FRAME_GLOBAL_RELATIVE_ALT, C.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                               C.MAV_FRAME_GLOBAL_TERRAIN_ALT, C.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT))
 _AMSL_FRAMES = frozenset((C.MAV_FRAME_GLOBAL, C.MAV_FRAME_GLOBAL_INT))
+_TERRAIN_FRAMES = frozenset((C.MAV_FRAME_GLOBAL_TERRAIN_ALT, C.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT))
 _SAME_M = 1e-6
 
 
@@ -167,13 +168,21 @@ def _site(directory: Path, m: dict) -> Site:
         raise _bad(directory, "no site.geojson (the copy of the input site)")
     home = (float(m["home"]["lat"]), float(m["home"]["lon"]))
     try:
-        return load_site(path, home=home)
+        site = load_site(path, home=home)
     except SiteError as exc:
         users = m.get("coverage", {}).get("users")
         if "no users" not in str(exc) or not isinstance(users, int):
             raise
-    # the plan drew its GUs from the seeded Poisson point process (--users N): draw them again
-    return load_site(path, home=home, users=users, seed=int(m.get("seed", 0)))
+        # the plan drew its GUs from the seeded Poisson point process (--users N): draw them again
+        site = load_site(path, home=home, users=users, seed=int(m.get("seed", 0)))
+    terrain = m.get("terrain")
+    if terrain:                 # the plan was made over a DEM, copied into the directory
+        from ..terrain import attach_terrain, load_terrain
+        dem = directory / str(terrain.get("dem", ""))
+        if Path(dem).name != str(terrain.get("dem")) or not dem.is_file():
+            raise _bad(directory, f"manifest.json terrain.dem names {terrain.get('dem')!r}, not a file of the directory")
+        site = attach_terrain(site, load_terrain(dem, site.frame))
+    return site
 
 
 def _xy(site: Site, lat: float, lon: float) -> np.ndarray:
@@ -181,24 +190,30 @@ def _xy(site: Site, lat: float, lon: float) -> np.ndarray:
     return np.array([float(e), float(n)])
 
 
-def _alt(item, home_alt_m: float) -> float:
+def _alt(item, home_alt_m: float, base_m: float = 0.0, site=None, xy=None) -> float:
+    """Item altitude as metres above home's ground: AMSL frames less the home item's altitude, relative
+    frames plus the UAV's launch-spot ground ``base_m``, terrain frames plus the DEM's ground at ``xy``."""
     if item.frame in _AMSL_FRAMES:
-        return float(item.z) - home_alt_m
-    return float(item.z)
+        return float(item.z) - home_alt_m + base_m
+    if item.frame in _TERRAIN_FRAMES and site is not None and site.terrain is not None:
+        return float(item.z) + float(site.terrain.ground_m(xy[0], xy[1])[0])
+    return float(item.z) + base_m
 
 
-def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
+def flown_path(mission: Mission, site: Site, launch_m: np.ndarray, base_m: float = 0.0):
     """Reconstruct a UAV's flight from its items → (path (P, 3), nav (N, 3), nav seqs, nav cmds, dwell (N,), speed).
 
     Ground at ``launch_m`` → ``NAV_TAKEOFF``: vertical climb to its altitude (then
     to its lat/lon if given) → each waypoint/loiter: a straight leg →
     ``NAV_LAND``: level leg to its lat/lon (0, 0: where it is), vertical descent
     to the ground; ``NAV_RETURN_TO_LAUNCH`` lands the same way at the launch spot.
-    Altitudes in MAV_FRAME_GLOBAL are taken relative to the home item.  Items
+    Altitudes in MAV_FRAME_GLOBAL are taken relative to the home item.  Up is above home's
+    ground: ``base_m`` is the launch spot's ground (with a DEM), added to relative altitudes;
+    terrain-frame altitudes are added to the DEM's ground at the item.  Items
     after a landing are not flown.  ``speed`` is the last DO_CHANGE_SPEED (m/s) or NaN.
     """
     home_alt = mission.home.alt_m if mission.home is not None and math.isfinite(mission.home.alt_m) else 0.0
-    cur = np.array([launch_m[0], launch_m[1], 0.0])
+    cur = np.array([launch_m[0], launch_m[1], base_m])
     pts, nav, seqs, cmds, dwell = [cur.copy()], [], [], [], []
     speed = math.nan
 
@@ -215,17 +230,17 @@ def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
         if c == C.MAV_CMD_DO_CHANGE_SPEED and it.param2 > 0:
             speed = float(it.param2)
         elif c in TAKEOFF_COMMANDS:
-            goto([cur[0], cur[1], _alt(it, home_alt)])
+            goto([cur[0], cur[1], _alt(it, home_alt, base_m, site, cur[:2])])
             xy = target_xy(it)
             if np.hypot(*(xy - cur[:2])) > _SAME_M:
                 goto([xy[0], xy[1], cur[2]])
         elif c in GOTO_COMMANDS:
             xy = target_xy(it)
-            goto([xy[0], xy[1], _alt(it, home_alt)])
+            goto([xy[0], xy[1], _alt(it, home_alt, base_m, site, xy)])
         elif c in LAND_COMMANDS or c == C.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             xy = launch_m if c == C.MAV_CMD_NAV_RETURN_TO_LAUNCH else target_xy(it)
             goto([xy[0], xy[1], cur[2]])
-            goto([xy[0], xy[1], 0.0])
+            goto([xy[0], xy[1], base_m])
         else:
             continue
         nav.append(cur.copy())
@@ -269,7 +284,8 @@ def _uav(directory: Path, u: dict, m: dict, site: Site, autopilot: str) -> UavFl
     mission = read_waypoints(directory / file, autopilot=autopilot)
     home = (_xy(site, mission.home.lat_deg, mission.home.lon_deg) if mission.home is not None
             else np.full(2, np.nan))
-    path, nav, seqs, cmds, dwell, speed = flown_path(mission, site, launch)
+    base = float(u["launch"].get("ground_above_home_m", 0.0)) if site.terrain is not None else 0.0
+    path, nav, seqs, cmds, dwell, speed = flown_path(mission, site, launch, base)
     if not math.isfinite(speed):
         speed = float(m["mission"]["cruise_speed_m_s"])
     return UavFlight(sysid, str(u.get("role")), file, plan_file, mission, _plan_diff(mission, directory / plan_file),

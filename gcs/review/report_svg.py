@@ -194,6 +194,8 @@ def profile_svg(review, width_px: int = 1240, panel_px: int = 150) -> str:
     unders = [heights_under(d.site, s[:, :2]) for s in samples]
     length = max(path_length_m(u.path_m) for u in d.uavs) or 1.0
     top = max([hi] + [float(s[:, 2].max()) for s in samples] + [float(g.max()) for g in unders]) * 1.1
+    # with a DEM the ground may lie below home's: the panels start at the lowest ground or point
+    bottom = min([0.0] + [float(s[:, 2].min()) for s in samples] + [float(g.min()) for g in unders])
     left, right, gap = 56, 12, 40
     plot_w = width_px - left - right
     total_h = len(d.uavs) * (panel_px + gap) + 24
@@ -206,7 +208,7 @@ def profile_svg(review, width_px: int = 1240, panel_px: int = 150) -> str:
             return left + plot_w * v / length
 
         def sy(v):
-            return y0 + panel_px * (1.0 - v / top)
+            return y0 + panel_px * (1.0 - (v - bottom) / (top - bottom))
         dist = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(s, axis=0), axis=1))]
         vdist = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(u.path_m, axis=0), axis=1))]
         clear = review.clearance_m[i]
@@ -216,22 +218,29 @@ def profile_svg(review, width_px: int = 1240, panel_px: int = 150) -> str:
                    f'{"∞" if not math.isfinite(clear) else f"{clear:.1f} m"}</text>')
         out.append(f'<rect x="{left}" y="{y0}" width="{plot_w}" height="{panel_px}" fill="#fff" stroke="#999"/>')
         ground = " ".join(f"{sx(a):.1f},{sy(b):.1f}" for a, b in _steps(dist, g))
-        out.append(f'<polygon points="{sx(0):.1f},{sy(0):.1f} {ground} {sx(dist[-1]):.1f},{sy(0):.1f}" '
-                   f'fill="#8d7b6a" fill-opacity="0.85"><title>obstacle heights beneath the track</title></polygon>')
-        for v, name in ((lo, "alt_min"), (hi, "alt_max")):
+        out.append(f'<polygon points="{sx(0):.1f},{sy(bottom):.1f} {ground} {sx(dist[-1]):.1f},{sy(bottom):.1f}" '
+                   f'fill="#8d7b6a" fill-opacity="0.85"><title>the ground and the obstacle heights beneath the '
+                   f'track</title></polygon>')
+        bands = () if d.site.terrain is None else ((lo, "alt_min"), (hi, "alt_max"))
+        earth = d.site.terrain.ground_m(s[:, 0], s[:, 1]) if bands else None
+        for v, name in bands:                  # over a DEM the band follows the ground
+            line = " ".join(f"{sx(a):.1f},{sy(b + v):.1f}" for a, b in zip(dist, earth))
+            out.append(f'<polyline points="{line}" fill="none" stroke="#2e7d32" stroke-dasharray="5 4">'
+                       f'<title>{name} {v:g} m above the ground</title></polyline>')
+        for v, name in () if bands else ((lo, "alt_min"), (hi, "alt_max")):
             out.append(f'<line x1="{left}" x2="{left + plot_w}" y1="{sy(v):.1f}" y2="{sy(v):.1f}" stroke="#2e7d32" '
                        f'stroke-dasharray="5 4"/><text x="{left + plot_w - 4}" y="{sy(v) - 3:.1f}" font-size="10" '
                        f'text-anchor="end" fill="#2e7d32">{name} {v:g} m</text>')
         track = " ".join(f"{sx(a):.1f},{sy(b):.1f}" for a, b in zip(vdist, u.path_m[:, 2]))
         out.append(f'<polyline points="{track}" fill="none" stroke="{colour(i)}" stroke-width="2"/>')
         step = _nice_step(top)
-        for v in np.arange(0.0, top, step):
+        for v in np.arange(step * math.floor(bottom / step), top, step):
             out.append(f'<text x="{left - 4}" y="{sy(v) + 4:.1f}" font-size="10" text-anchor="end">{v:g}</text>')
         for k in np.arange(0.0, length / 1000 + 1e-9, _tick_km(length)):
             out.append(f'<text x="{sx(k * 1000):.1f}" y="{y0 + panel_px + 12}" font-size="10" '
                        f'text-anchor="middle">{k:g}</text>')
     out.append(f'<text x="{left + plot_w / 2:.0f}" y="{total_h - 4}" font-size="11" text-anchor="middle">'
-               'distance flown (km); altitude above home (m)</text></svg>')
+               "distance flown (km); altitude above home's ground (m)</text></svg>")
     return "".join(out)
 
 
