@@ -41,6 +41,18 @@ def _lonlat(plan, pts) -> list[list[float]]:
     return np.column_stack(cols).tolist()
 
 
+def _leg_entry(leg) -> dict:
+    """One leg of the route: its provenance (``source``: learnt / exact / fallback); ``learned_steps``
+    and ``first_optimal_episode`` only for a learnt leg."""
+    out = {"from": leg.start, "to": leg.goal, "source": leg.source, "steps": leg.steps,
+           "exact_steps": leg.exact_steps}
+    if leg.source == "learnt":
+        out["learned_steps"] = leg.learned_steps
+        out["first_optimal_episode"] = leg.first_optimal_episode
+    out.update({"fallback": leg.fallback, "length_m": _r(leg.length_m)})
+    return out
+
+
 def served(plan):
     """Who serves each GU as flown: (visit (M,) 1-based or 0, sysid (M,) or 0, slant_m (M,)), and the
     (H, S, 3) serving stations in visiting order."""
@@ -70,9 +82,7 @@ def _coverage(plan) -> dict:
 
 
 def _legs(route) -> list[dict]:
-    return [{"from": leg.start, "to": leg.goal, "steps": leg.steps, "exact_steps": leg.exact_steps,
-             "learned_steps": leg.learned_steps, "fallback": leg.fallback, "length_m": _r(leg.length_m)}
-            for leg in route.legs]
+    return [_leg_entry(leg) for leg in route.legs]
 
 
 def _return(sortie) -> str:
