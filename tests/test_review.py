@@ -425,3 +425,19 @@ def test_the_review_map_marks_each_gu_served_and_by_which_tail(plan_dir, tmp_pat
     page = build_html(r)
     assert page.count("served by uav") == int(r.covered.sum())
     assert page.count(": not served</title>") == int((~r.covered).sum())
+
+
+def test_a_manifest_claiming_a_larger_hp_footprint_than_the_loiters_give_is_named(copy):
+    edit_manifest(copy, lambda m: m["hovering_points"][0].update(radius_m=m["hovering_points"][0]["radius_m"] + 50))
+    r = review_plan(copy)
+    assert r.passed            # Υ is counted from the served GUs; the r_s figure is only reported
+    assert "the manifest says HP 1 serves r_s = " in r.check("coverage").detail
+
+
+def test_the_review_recomputes_each_hps_r_s_from_the_loiters(plan_dir):
+    from gcs.review.coverage import hp_radii_m
+    d = read_plan_dir(plan_dir)
+    radii = hp_radii_m(d)
+    for got, hp in zip(radii, d.manifest["hovering_points"]):
+        assert abs(got - hp["radius_m"]) < 0.1          # the plan's figure, recomputed from the files
+    assert "r_s from the files" in review_plan(plan_dir).check("coverage").detail

@@ -192,7 +192,7 @@ def format_summary(plan, s: dict, out: str, replaced: str) -> str:
     launch = "\n".join(f"  uav{u['sysid']} ({u['role']})  {u['lat']:.7f}, {u['lon']:.7f}  "
                        f"{_offset(u['east_m'], u['north_m'])}" for u in s["launch"])
     return (f"HPs            {s['hps']} (coverage {100 * s['coverage_rate']:.1f} %: {s['covered']}/{s['users']} "
-            f"GUs served by the tails as flown; r_s = {s['radius_m']:g} m with the head at "
+            f"GUs served as flown; r_s = {s['radius_m']:g} m with the head at "
             f"{s['radius_altitude_m']:g} m)\n"
             f"route          {s['route_length_m']:.0f} m, {s['route_steps']} grid steps "
             f"(exact optimum {s['exact_steps']}); {route_source_text(s)}\n"

@@ -119,6 +119,21 @@ def served_users(d: PlanData) -> Served:
     return Served(ok, sysid, dist, stations, np.array(ids), d_jm)
 
 
+def hp_radii_m(d: PlanData) -> list[float]:
+    """r_s at each HP of this sortie as the files fly it: the inscribed radius (eq. 13 discs, d_jm from the
+    radio model) of the serving UAVs' k-th loiters around the head's k-th loiter."""
+    from ..footprint import inscribed_radius_m
+    d_jm = a2g_max_distance_m(radio_config(d))
+    head = d.uavs[d.head]
+    centres = head.nav_m[head.loiter_mask]
+    loiters = [u.nav_m[u.loiter_mask] for u in servers(d)]
+    out = []
+    for k, c in enumerate(centres):
+        st = np.array([lo[k] for lo in loiters if k < len(lo)]).reshape(-1, 3)
+        out.append(inscribed_radius_m(st - np.array([c[0], c[1], 0.0]), d_jm))
+    return out
+
+
 def check_coverage(d: PlanData, s: Served):
     """C5: Υ = GUs served as flown / GUs ≥ Υ_Th, and the head loiters at every manifest HP in order."""
     from .checks import CheckResult
@@ -139,6 +154,11 @@ def check_coverage(d: PlanData, s: Served):
     overclaims = isinstance(claimed, (int, float)) and claimed > rate + 1e-6
     if overclaims:
         notes.append(f"the manifest claims Υ = {claimed:.3f}, the files serve {rate:.3f}")
+    radii = hp_radii_m(d)
+    claimed_r = [h.get("radius_m") for h in d.manifest.get("hovering_points", []) if isinstance(h, dict)]
+    for k, (got, said) in enumerate(zip(radii, claimed_r)):
+        if isinstance(said, (int, float)) and said > got + 0.5:
+            notes.append(f"the manifest says HP {k + 1} serves r_s = {said:.1f} m, its tails' loiters give {got:.1f} m")
     ok = rate >= th - 1e-12 and hovers_at_hps and not overclaims
     if d.sortie:
         notes.append(f"the plan's {len(d.plan_hps_m)} HPs over its {d.sortie[1]} sorties; this sortie "
@@ -148,8 +168,10 @@ def check_coverage(d: PlanData, s: Served):
     if rate < th - 1e-12:
         notes.insert(0, f"{m - count} GUs are farther than d_jm from every {who} hover position: {count}/{m} = "
                         f"{rate:.3f} < Υ_Th = {th:g}")
-    return CheckResult("coverage", ok, fig, "; ".join(notes) or
-                       f"{len(d.hps_m)} HPs, {len(s.stations)} {who} hover positions")
+    at = (f"; r_s from the files {min(radii):.1f}–{max(radii):.1f} m (inscribed radius of the {who}s' "
+          f"served discs around each HP)" if radii else "")
+    return CheckResult("coverage", ok, fig, "; ".join(notes + [f"{len(d.hps_m)} HPs, {len(s.stations)} {who} "
+                                                                f"hover positions{at}"]))
 
 
 def _head_tail_distances(d: PlanData):
