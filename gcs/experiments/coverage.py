@@ -44,6 +44,7 @@ import numpy as np
 from ..output import write_atomic
 from ..progress import ProgressBar
 from ._args import add_out_flags, check_seeds, reserve_out
+from ._parallel import add_parallel_args, run_tasks
 from ..config import DeployConfig
 from ..deploy import coverage_sweep, required_covered
 
@@ -77,32 +78,41 @@ def flown_model():
     return coverage_model(cfg, hover_of(cfg, formation), head_alt), head_alt
 
 
+def _run_task(task: tuple) -> tuple[list[tuple], dict]:
+    """Every method's sweep N = 1..n_max for M GUs and one seed (the GUs shared by the methods)."""
+    m, seed, methods, n_max, base, model = task
+    cover, alt = (RADIUS_M, 0.0) if model == "disc" else flown_model()
+    rows, fewest = [], {}
+    need = required_covered(base.threshold, m)
+    gus = paper_users(m, seed)
+    for method in methods:
+        cfg = dataclasses.replace(base, method=method)
+        rates = coverage_sweep(gus, cover, n_max, cfg, seed, altitude_m=alt)
+        rows.extend((method, m, n, seed, float(r)) for n, r in enumerate(rates, start=1))
+        counts = np.rint(rates * m).astype(int)
+        if not (counts >= need).any() and cfg.max_hps > n_max:
+            rates = coverage_sweep(gus, cover, cfg.max_hps, cfg, seed, altitude_m=alt)
+            counts = np.rint(rates * m).astype(int)
+        hit = np.flatnonzero(counts >= need)
+        fewest[(method, m, seed)] = int(hit[0]) + 1 if hit.size else None
+    return rows, fewest
+
+
 def coverage_runs(methods, users=USERS, seeds: int = 20, n_max: int = N_MAX,
-                  base: DeployConfig | None = None, on_run=None, model: str = "disc"):
+                  base: DeployConfig | None = None, model: str = "disc", *, jobs: int = 1,
+                  dask: str | None = None, bar: ProgressBar | None = None):
     """All runs of Fig. 3 → (rows [(method, M, N, seed, rate)], fewest {(method, M, seed): N or None}).
 
     ``fewest`` is the fewest N ≤ ``base.max_hps`` whose Υ reaches 90 % (None if none does).
-    ``model``: ``disc`` (r_s = 500 m) or ``flown`` (:func:`flown_model`).
+    ``model``: ``disc`` (r_s = 500 m) or ``flown`` (:func:`flown_model`).  One task per (M, seed),
+    serially or in parallel (:func:`gcs.experiments._parallel.run_tasks`, the same rows either way).
     """
     base = base or DeployConfig(threshold=THRESHOLD)
-    cover, alt = (RADIUS_M, 0.0) if model == "disc" else flown_model()
+    tasks = [(m, seed, tuple(methods), n_max, base, model) for m in users for seed in range(seeds)]
     rows, fewest = [], {}
-    for m in users:
-        need = required_covered(base.threshold, m)
-        for seed in range(seeds):
-            gus = paper_users(m, seed)
-            for method in methods:
-                cfg = dataclasses.replace(base, method=method)
-                rates = coverage_sweep(gus, cover, n_max, cfg, seed, altitude_m=alt)
-                rows.extend((method, m, n, seed, float(r)) for n, r in enumerate(rates, start=1))
-                counts = np.rint(rates * m).astype(int)
-                if not (counts >= need).any() and cfg.max_hps > n_max:
-                    rates = coverage_sweep(gus, cover, cfg.max_hps, cfg, seed, altitude_m=alt)
-                    counts = np.rint(rates * m).astype(int)
-                hit = np.flatnonzero(counts >= need)
-                fewest[(method, m, seed)] = int(hit[0]) + 1 if hit.size else None
-                if on_run:
-                    on_run()
+    for r, f in run_tasks(_run_task, tasks, jobs=jobs, dask=dask, bar=bar):
+        rows.extend(r)
+        fewest.update(f)
     return rows, fewest
 
 
@@ -200,6 +210,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="disc: the paper's r_s = 500 m discs; flown: the tails' A2G discs at their hover stations, "
                         "as a plan counts coverage; both (default)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+    add_parallel_args(p)
     p.set_defaults(func=run)
     return p
 
@@ -215,19 +226,19 @@ def run(args: argparse.Namespace) -> int:
     methods = list(dict.fromkeys(args.methods))
     quiet = getattr(args, "quiet", False)
     models = MODELS if getattr(args, "coverage_model", "both") == "both" else (args.coverage_model,)
-    total = len(USERS) * args.seeds * len(methods) * len(models)
     results = []
     with reserve_out(args, "coverage", FILES) as tmp:
-        bar = ProgressBar("coverage", total, "runs", quiet=quiet)
         for model in models:
-            rows, fewest = coverage_runs(methods, seeds=args.seeds, on_run=bar.tick, model=model)
+            bar = ProgressBar(f"coverage ({model})", len(USERS) * args.seeds, "runs", quiet=quiet, eta=True)
+            rows, fewest = coverage_runs(methods, seeds=args.seeds, model=model, jobs=args.jobs, dask=args.dask,
+                                         bar=bar)
+            bar.close()
             summary = summarise(rows, fewest, methods)
             csv_name, summary_name, png_name = _names(model)
             write_csv(tmp / csv_name, rows)
             write_summary(tmp / summary_name, summary)
             plot(tmp / png_name, rows, methods, title="" if model == "disc" else " (as flown)")
             results.append((model, rows, summary))
-        bar.close()
     out = Path(args.out)
     if not quiet:
         for model, rows, summary in results:
