@@ -22,7 +22,7 @@ from typing import Sequence
 
 from . import __version__
 from .errors import GcsError
-from .interrupts import interrupted_message
+from .interrupts import RECEIVED, interrupted_message, on_sigint, was_interrupted
 
 #: subcommand → its one-line help (what ``gcs --help`` lists, in this order); tests/test_cli.py checks that
 #: each module registers the same text
@@ -87,33 +87,47 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gcs`` console script; returns the exit code (never raises, but SystemExit of --help)."""
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler) \
-        if _main_thread() else None
+    previous = signal.signal(signal.SIGINT, on_sigint) if _main_thread() else None
+    RECEIVED.clear()
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:
         args = build_parser(argv).parse_args(argv)
-        return int(args.func(args) or 0)
-    except GcsError as exc:
-        return _fail(f"gcs: error: {exc}", exc.exit_code, debug)
+        code = int(args.func(args) or 0)
+        if was_interrupted():           # a library swallowed the KeyboardInterrupt: still say what happened
+            return _interrupted(previous, debug)
+        return code
     except KeyboardInterrupt:
-        if previous is not None:
-            signal.signal(signal.SIGINT, signal.SIG_IGN)   # a second Ctrl-C must not interrupt the message
-        return _fail(interrupted_message(), EXIT_INTERRUPTED, debug)
-    except BrokenPipeError:             # e.g. `gcs plan ... | head`: the reader went away, not an error of ours
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_RUNTIME
-    except MemoryError:
-        return _fail("gcs: error: out of memory; try a coarser grid (--cell) or a smaller site", EXIT_RUNTIME, debug)
-    except OSError as exc:
-        where = f"{exc.filename}: " if exc.filename else ""
-        return _fail(f"gcs: error: {where}{exc.strerror or exc}", EXIT_RUNTIME, debug)
-    except Exception as exc:            # a bug of ours: still one line, and how to see more
-        return _fail(f"gcs: internal error: {type(exc).__name__}: {exc} (a bug; rerun with --debug for the "
-                     "traceback and report it)", EXIT_RUNTIME, debug)
+        return _interrupted(previous, debug)
+    except Exception as exc:
+        if was_interrupted(exc):        # e.g. an ImportError "initialization failed" caused by Ctrl-C
+            return _interrupted(previous, debug)
+        return _error(exc, debug)
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+
+
+def _interrupted(previous, debug: bool) -> int:
+    if previous is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)   # a second Ctrl-C must not interrupt the message
+    return _fail(interrupted_message(), EXIT_INTERRUPTED, debug)
+
+
+def _error(exc: Exception, debug: bool) -> int:
+    """One line and the exit code of docs/exit-codes.md for every error."""
+    if isinstance(exc, GcsError):
+        return _fail(f"gcs: error: {exc}", exc.exit_code, debug)
+    if isinstance(exc, BrokenPipeError):    # `gcs plan ... | head`: the reader went away, not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_RUNTIME
+    if isinstance(exc, MemoryError):
+        return _fail("gcs: error: out of memory; try a coarser grid (--cell) or a smaller site", EXIT_RUNTIME, debug)
+    if isinstance(exc, OSError):
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _fail(f"gcs: error: {where}{exc.strerror or exc}", EXIT_RUNTIME, debug)
+    return _fail(f"gcs: internal error: {type(exc).__name__}: {exc} (a bug; rerun with --debug for the "
+                 "traceback and report it)", EXIT_RUNTIME, debug)
 
 
 def _fail(line: str, code: int, debug: bool) -> int:

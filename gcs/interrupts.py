@@ -18,6 +18,25 @@ from typing import Iterator
 
 #: outputs (files or folders) completely written by this process, in order
 COMPLETED: list[str] = []
+#: SIGINT numbers received while :func:`on_sigint` was the handler (a library may swallow the exception)
+RECEIVED: list[int] = []
+
+
+def on_sigint(signum, frame) -> None:
+    """The CLI's handler: remember the interrupt, then raise KeyboardInterrupt as Python's own handler does."""
+    RECEIVED.append(signum)
+    raise KeyboardInterrupt
+
+
+def was_interrupted(exc: BaseException | None = None) -> bool:
+    """Ctrl-C was pressed, or ``exc`` comes from a KeyboardInterrupt (an import it broke raises ImportError)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return bool(RECEIVED)
 
 
 def interrupted_message() -> str:
