@@ -84,8 +84,10 @@ def links_given(args) -> None:
         raise InputError("no link given: add --connect URL (e.g. --connect tcp:127.0.0.1:5760)")
 
 
-def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link], list[Link]]:
-    """Connect every --connect / --map URL and find each wanted sysid (→ its link); LinkError if one is missing."""
+def open_links(args, wanted: list[int], cfg: LinkConfig, *, missing_ok: bool = False
+               ) -> tuple[dict[int, Link], list[Link]]:
+    """Connect every --connect / --map URL and find each wanted sysid (→ its link); LinkError if one is missing
+    (``missing_ok``: only those found are returned, if any)."""
     key = load_key(args.signing_key)
     mapped: dict[int, str] = {}
     for text in getattr(args, "map", []):
@@ -107,7 +109,7 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
                 for s in discover(lk, 0.05):
                     found.setdefault(s, lk)
         missing = [s for s in wanted if s not in found]
-        if missing:
+        if missing and not (missing_ok and len(missing) < len(wanted)):
             lk = next(iter(links.values()))
             why = [(s, lk.no_answer(s, f"no HEARTBEAT within {cfg.heartbeat_timeout_s:g} s")
                     .replace(f" on {lk.url}", f" on {', '.join(urls)}").removeprefix(f"sysid {s}: ")) for s in missing]
@@ -116,7 +118,7 @@ def open_links(args, wanted: list[int], cfg: LinkConfig) -> tuple[dict[int, Link
         for lk in links.values():
             lk.close()
         raise
-    return {s: found[s] for s in wanted}, list(links.values())
+    return {s: found[s] for s in wanted if s in found}, list(links.values())
 
 
 def fold_notes(notes: list[tuple[int, str]], vehicles: int, name_all: bool = True) -> list[str]:
