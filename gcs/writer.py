@@ -64,7 +64,9 @@ def _coverage(plan) -> dict:
             "users": int(len(plan.site.users)), "covered": int(dep.coverage.covered_count),
             "served": int(dep.coverage.covered_count), "altitude_m": _r(plan.coverage_alt_m),
             "station_altitudes_m": ups, "d_jm_m": _r(hover.d_jm), "guard_m": GUARD_M,
-            "radius_cap_m": cfg.radio.radius_m, "method": dep.method, "served_by": gus}
+            "radius_cap_m": cfg.radio.radius_m, "method": dep.method,
+            **({"search": dep.search.as_dict()} if getattr(dep, "search", None) is not None else {}),
+            "served_by": gus}
 
 
 def _legs(route) -> list[dict]:
