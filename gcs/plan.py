@@ -29,13 +29,12 @@ import numpy as np
 import shapely
 from shapely.geometry import Point
 
-from .boundary import check_inside, flight_boundary, launch_reach_m, launch_zone, outside_share
+from .boundary import boundary_notes, check_inside, plan_limits
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
 from .errors import ConfigError, EnduranceError, PlanningError, SafetyError, UnreachableError
 from .footprint import HoverFormation, hover_reach_m, station_fractions
 from .grid import Grid, build_grid
-from .mission.build import build_mission
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
 from .hover import coverage_model, hover_of
@@ -43,6 +42,7 @@ from .radio import a2a_range_m
 from .route import Route, plan_route
 from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
+from .terrain import grounded, spot_ground_m, uav_mission
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, hover_tracks, launch_spots, swarm_paths)
 from .trajectory.search import cube_graph, distances_from, pairwise_costs
@@ -139,13 +139,14 @@ def planning_site(site: Site, formation: Formation, cell_m: float) -> Site:
     obstacles = tuple(dataclasses.replace(o, footprint=grow(o.footprint), height_m=o.height_m + depth)
                       for o in site.obstacles)
     nofly = tuple(dataclasses.replace(z, footprint=grow(z.footprint)) for z in site.nofly)
-    return dataclasses.replace(site, obstacles=obstacles, nofly=nofly)
+    return dataclasses.replace(site, obstacles=obstacles, nofly=nofly, terrain_grow_m=max(grow_m, 0.0),
+                               terrain_raise_m=depth)
 
 
 def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
                    single_alt_m: float | None = None) -> Grid:
     lo, hi = head_alt_range_m(formation, cfg.grid)
-    if single_alt_m is not None:
+    if single_alt_m is not None and site.terrain is None:
         lo = hi = single_alt_m
     gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
     zone, fence = limits
@@ -154,15 +155,17 @@ def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
     # a cube diagonal, as for the obstacles (planning_site): the tail's cells are not the head's
     shrink = r + (cfg.grid.cell_m * math.sqrt(2.0) / 2.0 if r > 0 else 0.0)
     inside = None if fence is None else (shapely.buffer(fence, -shrink, quad_segs=16) if r > 0 else fence)
-    return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
+    grid = build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
                       cover=zone, inside=inside)
+    if single_alt_m is not None and site.terrain is not None:   # one level above home: close the others
+        blocked = grid.blocked.copy()
+        blocked[:, :, np.arange(grid.shape[2]) != grid.layer_of(single_alt_m)] = True
+        blocked.setflags(write=False)
+        grid = dataclasses.replace(grid, blocked=blocked)
+    return grid
 
 
-def _limits(site: Site, cfg: PlanConfig, formation: Formation):
-    """(launch zone, flight boundary or None), local metres (gcs/boundary.py)."""
-    reach = launch_reach_m(formation, cfg.swarm) + formation_radius_m(formation) + cfg.grid.cell_m * math.sqrt(2)
-    zone = launch_zone(site.area, reach)
-    return zone, flight_boundary(site.area, cfg.site.boundary, zone)
+
 
 
 def _reachable(grid: Grid, home: tuple[int, int, int]) -> Grid:
@@ -376,9 +379,12 @@ def _same_hps_one_level(dep: Deployment, cfg, world, planning: Grid, home, k0: i
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
+    if cfg.site.alt_frame == "terrain" and site.terrain is None:
+        raise ConfigError("site.alt_frame (--alt-frame) = 'terrain' needs a DEM (--dem FILE.tif): the altitudes "
+                          "above the ground below each waypoint come from it")
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
     hover = hover_of(cfg, formation)
-    limits = _limits(site, cfg, formation)
+    limits = plan_limits(site, cfg, formation)
     # the head may fly anywhere on its grid (bbox + R), a tail its hover reach farther out
     world = build_grid(site, cfg.grid, extra_margin_m=formation_radius_m(formation) + hover_reach_m(hover)
                        + cfg.grid.cell_m, cover=limits[0], inside=limits[1])
@@ -395,24 +401,34 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
             raise SafetyError(str(exc)) from None
         # a head track that changes level can bring two stacked paths together: fly one level
         first = exc.deployment
-        planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
-        home = _home_cell(planning, 0)
-        same = (_same_hps_one_level(first, cfg, world, planning, home, k0, hover, hover_alt)
-                if first is not None else None)
-        dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, hover, hover_alt, progress, dep=same)
-    notes = _boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
+        if site.terrain is None:
+            planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
+            home = _home_cell(planning, 0)
+            same = (_same_hps_one_level(first, cfg, world, planning, home, k0, hover, hover_alt)
+                    if first is not None else None)
+            dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world,
+                                                           planning, home, hover, hover_alt, progress, dep=same)
+        else:   # over terrain: the lowest level, from the hover layer up, over which the plan succeeds
+            levels = [float(z) for z in planning.z_m if z >= hover_alt]
+            for n, level in enumerate(levels):
+                try:
+                    planning = _planning_grid(site, cfg, formation, limits, single_alt_m=level)
+                    home = _home_cell(planning, planning.layer_of(level))
+                    dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation,
+                                                                   world, planning, home, hover, level, progress)
+                    hover_alt = level
+                    break
+                except (PlanningError, _LevelSafetyError) as exc2:
+                    if n == len(levels) - 1:
+                        kind = SafetyError if isinstance(exc2, SafetyError) else type(exc2)
+                        raise kind(f"over the terrain no single cruise level from {levels[0]:g} to "
+                                   f"{levels[-1]:g} m above home works; at {level:g} m: {exc2}") from None
+    notes = boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, dep.radius_m, hover_alt,
                      spots, sorties, split, limits[1], notes, hover)
 
 
-def _boundary_notes(site: Site, paths, fence) -> tuple[str, ...]:
-    """With no flight boundary, a warning when more than 1 % of the flights lies outside the area."""
-    share = outside_share(paths, site.area)
-    if fence is not None or share <= 0.01:
-        return ()
-    return (f"{100 * share:.0f} % of the flown distance lies outside the area (--boundary none); "
-            "--boundary area keeps every UAV inside it",)
+
 
 
 def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep):
@@ -434,30 +450,29 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
         spots = _launch_row(cfg, formation, whole, accept, tracks)
     except SafetyError as exc:
         raise _LevelSafetyError(str(exc)) from None
-    fence = _limits(site, cfg, formation)[1]
+    fence = plan_limits(site, cfg, formation)[1]
     sorties = []
     for k, (group, route, (tracks, loiter)) in enumerate(zip(groups, routes, flown)):
         where = f"sortie {k + 1} of {len(routes)}: " if len(routes) > 1 else ""
         track = route.polyline_m
         try:
             _check_a2a_at_launch(formation, spots, track)
-            paths = swarm_paths(track, formation, spots, tracks=tracks)
+            paths = grounded(swarm_paths(track, formation, spots, tracks=tracks), spot_ground_m(site, spots))
             sep = check_separation(paths, formation)
         except SafetyError as exc:
             raise _LevelSafetyError(where + str(exc)) from None
         try:
             rtl, rtl_note = False, ""
-            if template.return_mode == "rtl":
+            if template.return_mode == "rtl" and site.terrain is None:
                 rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, tracks, loiter, spots)
                 if rtl:
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
             verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
             check_inside(paths, fence, [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
             check_endurance(formation, paths, template, len(group))
-            missions = tuple(build_mission(site.frame, spots[u], t, loiter, template, autopilot,
-                                           uav=formation.name(u), rtl=rtl,
-                                           rtl_from=max(loiter) + 1 if loiter else None)
-                             for u, t in enumerate(tracks))
+            missions = tuple(uav_mission(site, cfg, spots[u], g, t, loiter, template, autopilot, formation.name(u),
+                                         rtl, rtl_from=max(loiter) + 1 if loiter else None)
+                             for u, (t, g) in enumerate(zip(tracks, spot_ground_m(site, spots))))
         except EnduranceError as exc:
             err = EnduranceError(where + str(exc), exc.excess_s)
             err.sortie = k
