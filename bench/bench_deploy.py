@@ -1,6 +1,6 @@
 """Benchmark: HP selection (Algorithm 1 and the coverage methods) — HPs needed and time per instance.
 
-Run from the repository root:  ``/work/venv/bin/python bench/bench_deploy.py [--seeds S]``
+Run from the repository root:  ``python bench/bench_deploy.py [--seeds S]``
 
 1. Fig. 3 scenarios, grid-free (:func:`gcs.deploy.select_hps_free`, fewest N
    reaching Υ_Th = 0.9): 2000 m x 2000 m, r_s = 500 m, M ∈ {30 … 50}, seeds
@@ -34,7 +34,7 @@ from gcs.experiments.coverage import USERS, paper_users  # noqa: E402
 from gcs.grid import Grid  # noqa: E402
 
 METHODS = ("kmeans", "greedy", "exact")
-LA_SENSORS = Path("/work/shared/data/ground_users/graph_sensor_locations.csv")
+LA_SENSORS = Path(__file__).resolve().parents[2] / "shared" / "data" / "ground_users" / "graph_sensor_locations.csv"
 
 
 def paper_grid(seed: int = 0) -> Grid:

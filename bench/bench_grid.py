@@ -1,6 +1,6 @@
 """Benchmark: voxel-grid build time (best of 3) and peak memory, eq. (1)-(2).
 
-Run from the repository root:  ``/work/venv/bin/python bench/bench_grid.py``
+Run from the repository root:  ``python bench/bench_grid.py``
 
 1. the paper's site (2000 m x 2000 m, Δl = 20 m, band 120-180 m):
    ``examples/paper_site.geojson`` if present, else a seeded synthetic

@@ -1,7 +1,7 @@
 """Link benchmarks against sitl_mock on loopback (prints its figures; not a test).
 
-    /work/venv/bin/python bench/bench_link.py            # all three figures (a few minutes)
-    /work/venv/bin/python bench/bench_link.py --quick    # smaller runs
+    python bench/bench_link.py            # all three figures (a few minutes)
+    python bench/bench_link.py --quick    # smaller runs
 
 1. upload (and read-back) time of a 1,000-item mission over TCP loopback;
 2. 50 uploads of a 200-item mission under 30 % loss and 10 % duplication in both directions:

@@ -1,6 +1,6 @@
 """Benchmark: end-to-end ``gcs plan`` time and peak memory on the two example sites.
 
-Run from the repository root:  ``/work/venv/bin/python bench/bench_plan.py [--repeat 3]``
+Run from the repository root:  ``python bench/bench_plan.py [--repeat 3]``
 
 1. the paper's site: ``examples/paper_site.geojson`` with the defaults (Δl = 20 m,
    band 120–180 m, head + 4 tails, QLUTP*, 40 episodes per leg);

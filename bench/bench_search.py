@@ -6,7 +6,7 @@ graph build time and size, Dijkstra time per source (6- and 26-connected), one
 shortest path, the 13 × 13 cost matrix for home + 12 HPs, smoothing of the longest leg;
 then Held-Karp and heuristic times for 10, 12, 15 HPs, and peak memory.
 
-Run:  cd /work/main && /work/venv/bin/python bench/bench_search.py
+Run from the repository root:  python bench/bench_search.py
 """
 
 from __future__ import annotations

@@ -59,7 +59,7 @@ from gcs.repair import conservative_repair  # noqa: E402
 from gcs.scenario import dumps_geojson      # noqa: E402
 from gcs.site import parse_site             # noqa: E402
 
-SOURCE = Path("/work/shared/data/buildings/bd_demo.json")
+SOURCE = ROOT.parent / "shared" / "data" / "buildings" / "bd_demo.json"   # ../shared/data beside the repo
 OUT = ROOT / "examples" / "kawasaki_site.geojson"
 RAW_OUT = ROOT / "examples" / "kawasaki_raw_site.geojson"
 DECIMALS = 8
@@ -285,7 +285,8 @@ def check(text: str, out: str, n_buildings: int) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Build, check and write the site; exit code 0, or 2 with a one-line error."""
     p = argparse.ArgumentParser(description="Build examples/kawasaki_site.geojson from pybdshadow's bd_demo.json.")
-    p.add_argument("--source", type=Path, default=SOURCE, help=f"bd_demo.json (default {SOURCE})")
+    p.add_argument("--source", type=Path, default=SOURCE,
+                   help="pybdshadow's bd_demo.json (default: ../shared/data/buildings/bd_demo.json beside the repo)")
     p.add_argument("--out", type=Path, default=OUT, help=f"site GeoJSON to write (default {OUT.relative_to(ROOT)})")
     p.add_argument("--raw-out", type=Path, default=RAW_OUT,
                    help=f"the as-exported site to write (default {RAW_OUT.relative_to(ROOT)})")

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+import shared_data
 import shapely
 from shapely.geometry import Point
 
@@ -22,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 KAWASAKI = ROOT / "examples" / "kawasaki_site.geojson"
 GENERATOR = ROOT / "examples" / "make_kawasaki_site.py"
-BD_DEMO = Path("/work/shared/data/buildings/bd_demo.json")
+BD_DEMO = shared_data.SHARED / "buildings" / "bd_demo.json"
 KAWASAKI_FLAGS = ["--alt-min", "30", "--alt-max", "100", "--cell", "10"]
 SUMMARY_KEYS = {"site", "home", "area_km2", "users", "obstacles", "tallest_obstacle", "nofly_zones",
                 "grid", "radio", "warnings"}
@@ -200,7 +202,7 @@ def test_kawasaki_coordinates_have_8_decimals():
     assert text.count("\n") == 1 + 1374 + 3 + 50 + 1    # header, one line per feature, closing "]}"
 
 
-@pytest.mark.skipif(not BD_DEMO.exists(), reason="source data /work/shared/data absent")
+@shared_data.needs_shared(BD_DEMO)
 def test_generator_rebuilds_the_committed_file_byte_for_byte(tmp_path, capsys):
     spec = importlib.util.spec_from_file_location("make_kawasaki_site", GENERATOR)
     module = importlib.util.module_from_spec(spec)

@@ -10,6 +10,8 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 
 import pytest
+
+import shared_data
 from hypothesis import given, settings, strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as M
 
@@ -21,7 +23,7 @@ from gcs.mission.qgc_plan import (fence_circle, fence_polygon, format_plan, pars
 from gcs.mission.waypoints import MissionFormatWarning
 
 FIXTURES = Path(__file__).parent / "fixtures" / "missions"
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "missions_plan"
+SHARED = shared_data.SHARED / "missions_plan"
 LAT, LON = st.floats(-84, 84), st.floats(-180, 180)
 
 
@@ -180,7 +182,7 @@ INVALID = {"qgroundcontrol_sample_without_mission.plan": 'no "mission" section',
            "qgroundcontrol_sample_wrong_overall_version.plan": "plan version 42 is not supported"}
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason="shared mission data not present")
+@shared_data.needs_shared(SHARED)
 @pytest.mark.parametrize("name", VALID)
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
 def test_reads_real_plans_as_mavsdk_does(mavsdk_importers, name, autopilot):
@@ -192,7 +194,7 @@ def test_reads_real_plans_as_mavsdk_does(mavsdk_importers, name, autopilot):
     assert parse_plan(text) == m and format_plan(parse_plan(text)) == text
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason="shared mission data not present")
+@shared_data.needs_shared(SHARED)
 @pytest.mark.parametrize("name", sorted(INVALID))
 def test_rejects_the_invalid_real_plans_like_mavsdk(mavsdk_importers, name):
     from mavsdk.plugins.mission_raw import MissionRawError

@@ -10,6 +10,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 import numpy as np
 import pytest
+
+import shared_data
 from hypothesis import given, settings, strategies as st
 from pymavlink import mavwp
 from pymavlink.dialects.v20 import ardupilotmega as M
@@ -21,7 +23,7 @@ from gcs.mission.waypoints import (HEADER, MissionFormatWarning, format_waypoint
                                    write_waypoints)
 
 FIXTURES = Path(__file__).parent / "fixtures" / "missions"
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "missions_waypoints"
+SHARED = shared_data.SHARED / "missions_waypoints"
 
 
 @st.composite
@@ -174,7 +176,7 @@ def _shared_files():
     return sorted(p for p in SHARED.rglob("*") if p.is_file()) if SHARED.is_dir() else []
 
 
-@pytest.mark.skipif(not SHARED.is_dir(), reason="shared mission data not present")
+@shared_data.needs_shared(SHARED)
 def test_reads_every_real_waypoints_file_like_pymavlink():
     files = _shared_files()
     assert len(files) >= 23

@@ -1,0 +1,84 @@
+"""Benchmark: how fast ``gcs`` starts, in fresh processes.
+
+Run from the repository root:  ``python bench/bench_startup.py [--repeat 5]``
+
+Prints, best and median of ``--repeat`` fresh ``python -m gcs`` processes (wall time, from spawn to exit):
+
+* ``python -c pass``: the interpreter alone, the floor under every figure;
+* ``gcs --version`` and ``gcs --help``: no pipeline module is imported (target <= 0.3 s);
+* ``gcs plan`` on ``examples/paper_site.geojson`` with the defaults, after one warm-up run so that
+  numba's on-disk cache of the compiled kernels is warm (target <= 0.6 s);
+
+then where that plan's start-up goes: the top-level packages by import time (``python -X importtime``)
+and the machine's load average, since other work on the machine slows every figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "examples" / "paper_site.geojson"
+ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+
+
+def wall(cmd: list[str]) -> float:
+    """Seconds from spawn to exit of ``cmd`` (its output discarded); SystemExit if it fails."""
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, cwd=ROOT, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    dt = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed (exit {p.returncode}): {p.stderr.strip()}")
+    return dt
+
+
+def import_times(cmd: list[str]) -> list[tuple[str, float]]:
+    """Top-level packages by self import time (s) in one run of ``cmd`` under ``-X importtime``."""
+    p = subprocess.run([sys.executable, "-X", "importtime", *cmd], cwd=ROOT, env=ENV, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.PIPE, text=True)
+    per: dict[str, float] = {}
+    for line in p.stderr.splitlines():
+        m = re.match(r"import time:\s+(\d+) \|\s+\d+ \|\s*(\S+)", line)
+        if m:
+            top = m[2].split(".")[0]
+            per[top] = per.get(top, 0.0) + int(m[1]) / 1e6
+    return sorted(per.items(), key=lambda kv: -kv[1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=5, help="fresh processes per figure (default 5)")
+    args = ap.parse_args()
+    print(f"machine: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, Python "
+          f"{platform.python_version()}; load average {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "plan"
+        gcs = [sys.executable, "-m", "gcs"]
+        plan = [*gcs, "plan", "--area", str(PAPER), "--out", str(out), "--quiet"]
+        wall(plan)                                          # warm numba's cache (and the OS file cache)
+        cases = [("python -c pass", [sys.executable, "-c", "pass"], None),
+                 ("gcs --version", [*gcs, "--version"], None),
+                 ("gcs --help", [*gcs, "--help"], 0.3),
+                 ("gcs plan, paper example, warm JIT cache", plan, 0.6)]
+        print(f"{'what':<42} {'best':>7} {'median':>7}  target")
+        for name, cmd, target in cases:
+            times = [wall(cmd) for _ in range(args.repeat)]
+            best, med = min(times), statistics.median(times)
+            verdict = "" if target is None else f"<= {target:g} s: {'met' if best <= target else 'NOT met'}"
+            print(f"{name:<42} {best:>6.3f}s {med:>6.3f}s  {verdict}")
+        print("import time of that plan run, by top-level package (self time, s):")
+        tops = import_times(plan[1:])
+        print("  " + ", ".join(f"{k} {v:.3f}" for k, v in tops[:10]) + f"; all imports {sum(v for _, v in tops):.3f}")
+
+
+if __name__ == "__main__":
+    main()
