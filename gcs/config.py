@@ -162,8 +162,12 @@ class SwarmConfig:
     offsets_m: tuple | None = _points(3, "custom shape: one [east, north, up] offset from the head per tail (m)")
     min_separation_m: float = _spec(10.0, lo=0.0, hi=1000.0, lo_open=True,
                                     doc="least distance between the paths of any two UAVs (m)")
+    level_margin_m: float = _spec(2.0, lo=0.0, hi=1000.0,
+                                  doc="cruise levels stand min_separation_m plus this apart (m): room for two "
+                                      "vehicles' altitude-hold errors of ±1 m each")
     level_step_m: float | None = _spec(None, lo=0.0, hi=1000.0, lo_open=True, optional=True,
-                                       doc="vertical step between cruise levels (m; default min_separation_m)")
+                                       doc="vertical step between cruise levels (m; default min_separation_m + "
+                                           "level_margin_m; never less)")
     a2a_margin_m: float = _spec(10.0, lo=0.0, hi=10000.0, doc="C3: tails stay within r_ij minus this (m)")
     sysid_base: int = _spec(1, lo=1, hi=255, doc="MAVLink system id of the head; tails take the next ids")
     launch_spacing_m: float = _spec(15.0, lo=0.0, hi=10000.0, lo_open=True,
@@ -175,6 +179,21 @@ class SwarmConfig:
                                              doc="bearing of the launch row from home (deg from north; "
                                                  "default: chosen away from the route)")
     launch_spots_m: tuple | None = _points(2, "launch spots as [east, north] from home, head first (m)")
+
+
+#: ArduPilot's FENCE_MARGIN default (m): the vehicle stops or turns back this far inside its fence
+ARDUPILOT_FENCE_MARGIN_M = 2.0
+
+
+@dataclass(frozen=True)
+class FenceConfig:
+    """Each UAV's geofence (inclusion polygon, no-fly exclusions, ceiling) and rally point (gcs/fence.py)."""
+
+    margin_m: float = _spec(10.0, lo=5.0, hi=10000.0,
+                            doc="every leg stays this far inside the inclusion polygon, outside every exclusion "
+                                "and below the ceiling (m; at least 5, ArduPilot's FENCE_MARGIN is 2)")
+    ceiling_m: float | None = _spec(None, lo=0.0, hi=100000.0, lo_open=True, optional=True,
+                                    doc="altitude ceiling above home (m; default grid.alt_max_m + margin_m)")
 
 
 @dataclass(frozen=True)
@@ -203,12 +222,13 @@ class PlanConfig:
     deploy: DeployConfig = field(default_factory=DeployConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     swarm: SwarmConfig = field(default_factory=SwarmConfig)
+    fence: FenceConfig = field(default_factory=FenceConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
 
 
 _SECTION_CLASSES: dict[str, type] = {
     "grid": GridConfig, "radio": RadioConfig, "deploy": DeployConfig, "trajectory": TrajectoryConfig,
-    "swarm": SwarmConfig, "link": LinkConfig,
+    "swarm": SwarmConfig, "fence": FenceConfig, "link": LinkConfig,
 }
 
 

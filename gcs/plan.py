@@ -26,7 +26,9 @@ from shapely.geometry import Point
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
 from .errors import SafetyError, UnreachableError
+from .fence import Fence, build_fence, check_fence, exclusion_rings, with_fence
 from .grid import Grid, build_grid
+from .launch import launch_tolerance_m
 from .mission.build import build_mission
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
@@ -61,6 +63,8 @@ class SwarmPlan:
     separation_m: float          # least distance between any two UAVs' paths
     missions: tuple[Mission, ...]
     return_note: str = ""        # how the way home was chosen when the template asks for RTL
+    fences: tuple[Fence, ...] = ()   # every UAV's geofence and rally point (gcs/fence.py)
+    launch_tolerance_m: float = math.nan   # how far a vehicle may stand off its spot (gcs/launch.py)
 
     @property
     def hp_order(self) -> tuple[int, ...]:
@@ -224,11 +228,18 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
             paths, sep = rtl_paths, check_separation(rtl_paths, formation)
     verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
     check_endurance(formation, paths, template, dep.n_hps)
-    missions = tuple(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
-                                   uav=formation.name(u), rtl=rtl)
-                     for u, t in enumerate(tracks_for(track, formation)))
+    tracks = tracks_for(track, formation)
+    exclusions = exclusion_rings(site)
+    fences = tuple(build_fence(p, spots[u], float(tracks[u][0, 2]), exclusions, cfg.fence, cfg.grid)
+                   for u, p in enumerate(paths))
+    for u, (p, f) in enumerate(zip(paths, fences)):
+        check_fence(p, f, formation.name(u))
+    missions = tuple(with_fence(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
+                                              uav=formation.name(u), rtl=rtl), fences[u], site.frame)
+                     for u, t in enumerate(tracks))
+    tolerance = launch_tolerance_m(site, formation, paths, cfg.grid.clearance_m, cfg.fence.margin_m)
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
-                     route, spots, tuple(paths), sep, missions, rtl_note)
+                     route, spots, tuple(paths), sep, missions, rtl_note, fences, tolerance)
 
 
 def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, track: np.ndarray,

@@ -7,8 +7,9 @@ vehicle's offset (east, north, up).  Real vehicles drift apart in time, so
 the *paths* (not only simultaneous positions) of any two UAVs must stay at
 least ``min_separation_m`` apart.  A shifted copy of a turning path crosses the
 original, so the offsets are stacked: every UAV cruises on its own level,
-levels at least the separation apart (head on top, tail k at −k·step) inside
-the altitude band.
+levels at least the separation plus ``level_margin_m`` apart (head on top, tail
+k at −k·step) inside the altitude band: a step of exactly the separation would
+leave nothing for two real vehicles' altitude-hold errors.
 
 Why the whole flight then keeps the separation (``check_separation`` proves it
 exactly for a given route).  UAV i flies: a vertical column at its launch spot
@@ -55,6 +56,7 @@ class Formation:
     min_separation_m: float
     a2a_range_m: float             # r_ij of eq. (8)
     a2a_margin_m: float
+    level_margin_m: float = 0.0    # cruise levels stand at least min_separation_m + this apart
 
     @property
     def size(self) -> int:
@@ -96,11 +98,27 @@ def _horizontal_offsets(shape: str, k: int, spacing_m: float) -> np.ndarray:
     return np.column_stack([side * rank * h, -rank * h])
 
 
+def level_step_m(c: SwarmConfig) -> float:
+    """Vertical step (m) between stacked cruise levels: ``level_step_m``, else min separation + level margin.
+
+    A step of exactly the separation leaves nothing for the altitude-hold error of real vehicles,
+    so an explicit ``level_step_m`` below ``min_separation_m + level_margin_m`` is refused.
+    """
+    need = c.min_separation_m + c.level_margin_m
+    if c.level_step_m is None:
+        return need
+    if c.level_step_m < need - _TOL_M:
+        raise ConfigError(f"swarm.level_step_m = {c.level_step_m:g} m is less than swarm.min_separation_m + "
+                          f"level_margin_m = {c.min_separation_m:g} + {c.level_margin_m:g} m: raise it or lower "
+                          "the margin")
+    return float(c.level_step_m)
+
+
 def build_formation(swarm_cfg: SwarmConfig, grid_cfg: GridConfig, a2a_range_m: float) -> Formation:
     """Slot offsets of the head and K tails, validated against C3 (eq. 7-8), separation and the band.
 
     Named shapes stack the levels (head at up 0, tail k at −k·step, step =
-    ``level_step_m`` or ``min_separation_m``); ``custom`` takes ``offsets_m``.
+    :func:`level_step_m`); ``custom`` takes ``offsets_m``.
     Refuses with :class:`ConfigError` naming the numbers that break: a tail
     beyond r_ij − margin (3D distance), two slots closer than the separation,
     two cruise levels closer than the separation, or levels spanning more
@@ -123,14 +141,14 @@ def build_formation(swarm_cfg: SwarmConfig, grid_cfg: GridConfig, a2a_range_m: f
         if c.offsets_m is not None:
             raise ConfigError(f"swarm.offsets_m is only used with swarm.shape = 'custom' "
                               f"(shape is '{c.shape}'): remove it or set shape = 'custom'")
-        step = c.level_step_m if c.level_step_m is not None else sep
+        step = level_step_m(c)
         ups = -step * np.arange(1, k + 1)
         tails = np.column_stack([_horizontal_offsets(c.shape, k, c.spacing_m), ups])
     offsets = np.vstack([np.zeros((1, 3)), tails])
     offsets = np.where(np.abs(offsets) < 1e-9, 0.0, offsets) + 0.0   # no -0.0 / 1e-15 noise in outputs
     sysids = tuple(range(c.sysid_base, c.sysid_base + k + 1))
     f = Formation(_frozen(offsets), sysids, ("head",) + ("tail",) * k, c.shape, sep,
-                  float(a2a_range_m), c.a2a_margin_m)
+                  float(a2a_range_m), c.a2a_margin_m, c.level_margin_m)
     _check_formation(f, grid_cfg)
     return f
 
@@ -155,10 +173,11 @@ def _check_formation(f: Formation, grid_cfg: GridConfig) -> None:
         dz = np.abs(up[:, None] - up[None, :])
         dz[np.tril_indices(f.size)] = np.inf
         i, j = np.unravel_index(np.argmin(dz), dz.shape)
-        if dz[i, j] < sep - _TOL_M:
+        if dz[i, j] < sep + f.level_margin_m - _TOL_M:
             raise ConfigError(f"sysid {f.sysids[i]} and {f.sysids[j]} cruise {dz[i, j]:.1f} m apart vertically "
-                              f"(up {up[i]:g} m and {up[j]:g} m), less than swarm.min_separation_m = {sep:g} m: "
-                              "shifted copies of a turning route cross, so every UAV needs its own level")
+                              f"(up {up[i]:g} m and {up[j]:g} m), less than swarm.min_separation_m + level_margin_m "
+                              f"= {sep:g} + {f.level_margin_m:g} m: shifted copies of a turning route cross, so "
+                              "every UAV needs its own level, with room for altitude-hold errors")
     span = float(off[:, 2].max() - off[:, 2].min())
     band = grid_cfg.alt_max_m - grid_cfg.alt_min_m
     if span > band + _TOL_M:

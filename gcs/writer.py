@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import shapely
 
 from . import __version__
+from .config import ARDUPILOT_FENCE_MARGIN_M
+from .fence import default_ceiling_m, fence_clearance
+from .swarm import level_step_m
 from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
@@ -37,6 +41,25 @@ def _lonlat(plan, pts) -> list[list[float]]:
     return np.column_stack(cols).tolist()
 
 
+def _fence_entry(plan, u: int) -> dict:
+    """Manifest keys ``fence`` and ``rally`` of UAV ``u``: polygons [[lat, lon], ...] exactly as the .plan holds them."""
+    if not plan.fences:
+        return {}
+    fence, mission = plan.fences[u], plan.missions[u]
+    polys, i = [], 0
+    while i < len(mission.fence):
+        n = int(mission.fence[i].param1)
+        polys.append([[it.x / 1e7, it.y / 1e7] for it in mission.fence[i:i + n]])
+        i += n
+    clear = fence_clearance(plan.paths_m[u], fence)
+    return {"fence": {"inclusion": polys[0], "exclusions": polys[1:], "ceiling_m": _r(fence.ceiling_m),
+                      "margin_m": fence.margin_m,
+                      "least_distance_m": {"inclusion": _r(clear.inclusion_m),
+                                           "exclusion": _r(clear.exclusion_m) if math.isfinite(clear.exclusion_m)
+                                           else None, "ceiling": _r(clear.ceiling_m)}},
+            "rally": [{"lat": r.x / 1e7, "lon": r.y / 1e7, "alt_m": r.z} for r in mission.rally]}
+
+
 def manifest(plan) -> dict:
     """The manifest of DESIGN.md §4 (more keys than the contract, none changing its meaning)."""
     f, dep, route, cfg = plan.formation, plan.deployment, plan.route, plan.config
@@ -50,7 +73,8 @@ def manifest(plan) -> dict:
                      "plan_file": f"uav{f.sysids[u]}.plan",
                      "offset_m": {"east": _r(e), "north": _r(n), "up": _r(up)},
                      "launch": {"lat": _r(lat, 8), "lon": _r(lon, 8)},
-                     "cruise_alt_m": _r(route.polyline_m[0, 2] + up), "items": len(m.items)})
+                     "cruise_alt_m": _r(route.polyline_m[0, 2] + up), "items": len(m.items),
+                     **_fence_entry(plan, u)})
     legs = [{"from": leg.start, "to": leg.goal, "steps": leg.steps, "exact_steps": leg.exact_steps,
              "learned_steps": leg.learned_steps, "fallback": leg.fallback, "length_m": _r(leg.length_m)}
             for leg in route.legs]
@@ -65,7 +89,11 @@ def manifest(plan) -> dict:
         "hovering_points": [{"lat": p[1], "lon": p[0], "alt_m": p[2]} for p in hp_ll],
         "limits": {"alt_min_m": cfg.grid.alt_min_m, "alt_max_m": cfg.grid.alt_max_m,
                    "a2a_range_m": _r(a2a_range_m(cfg.radio)), "a2a_margin_m": f.a2a_margin_m,
-                   "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m},
+                   "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m,
+                   "level_margin_m": cfg.swarm.level_margin_m, "level_step_m": _r(level_step_m(cfg.swarm)),
+                   "launch_tolerance_m": plan.launch_tolerance_m},
+        "fence": {"margin_m": cfg.fence.margin_m, "ceiling_m": _r(default_ceiling_m(cfg.fence, cfg.grid)),
+                  "ardupilot_fence_margin_m": ARDUPILOT_FENCE_MARGIN_M},
         "route": {"planner": route.planner, "method": route.method, "length_m": _r(route.length_m),
                   "steps": route.steps, "exact_steps": route.exact_steps, "legs": legs,
                   "separation_m": _r(plan.separation_m) if np.isfinite(plan.separation_m) else None},

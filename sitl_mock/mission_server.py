@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 
 from .dialect import mavlink2 as m
 from .faults import FailMode as F
-from .storage import FENCE, MISSION, RALLY, Item, store_item
+from .storage import FENCE, MISSION, RALLY, Item, ardupilot_fence_valid, store_item
 
 
 @dataclass
@@ -163,6 +163,12 @@ class MissionServer:
             self._request(now)
 
     def _complete(self, msg, chan) -> None:
+        if self.type == FENCE and self.v.autopilot != "px4" and not ardupilot_fence_valid(
+                self.rx.buffer[: self.rx.request_last + 1]):
+            self.v.statustext(chan, m.MAV_SEVERITY_WARNING, "Fence validation failed")
+            self._ack(chan, msg, m.MAV_MISSION_ERROR)     # the whole upload refused, the old fence kept
+            self._end()
+            return
         if self._atomic:
             self.v.items[self.type] = self.rx.buffer[: self.rx.request_last + 1]
         self.v.mission_changed(self.type)

@@ -196,6 +196,26 @@ def ardupilot_store_fence(it: Item) -> tuple[int, Item | None]:
     return ACCEPTED, Item(it.seq, m.MAV_FRAME_GLOBAL, it.command, 0, 1, p1, 0.0, 0.0, 0.0, it.x, it.y, 0.0, FENCE)
 
 
+def ardupilot_fence_valid(items: list[Item]) -> bool:
+    """``AC_PolyFence_loader::validate_fence`` on a whole fence upload: every polygon a run of param1 (>= 3)
+    vertices of one command with the same param1, circles of positive radius.  ArduPilot refuses the
+    whole upload otherwise (ACK MAV_MISSION_ERROR, "Fence validation failed") and keeps its old fence."""
+    i = 0
+    while i < len(items):
+        it = items[i]
+        if it.command in _FENCE_CMDS[:2]:
+            n = int(it.param1)
+            run = items[i:i + n]
+            if n < 3 or len(run) != n or any(r.command != it.command or int(r.param1) != n for r in run):
+                return False
+            i += n
+            continue
+        if it.command in _FENCE_CMDS[3:] and not it.param1 > 0:
+            return False
+        i += 1
+    return True
+
+
 def px4_store(it: Item) -> tuple[int, Item | None]:
     """PX4 keeps what it is sent (float32 params, int lat/lon, float32 altitude)."""
     return ACCEPTED, replace(it, current=0, param1=f32(it.param1), param2=f32(it.param2),

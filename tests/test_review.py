@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from gcs.cli import main
 from gcs.errors import MissionFormatError, SafetyError
 from gcs.mission.items import Mission, deg_to_e7
-from gcs.mission.qgc_plan import format_plan
+from gcs.mission.qgc_plan import format_plan, read_plan
 from gcs.mission.waypoints import format_waypoints, read_waypoints
 from gcs.review import build_html, read_plan_dir, refuse_if_failed, review_plan, write_report
 from gcs.review.geometry import prism_distance
@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 KAWASAKI = ROOT / "examples" / "kawasaki_site.geojson"
 ALL_CHECKS = {"files", "obstacles", "no_fly", "altitude_band", "a2a_range", "separation", "coverage",
-              "link_budget", "mission_items", "endurance", "way_home", "nav_points"}
+              "link_budget", "mission_items", "endurance", "way_home", "nav_points", "geofence"}
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +57,10 @@ def data(plan_dir):
 def write_mission(d: Path, sysid: int, items) -> None:
     """Rewrite uav<sysid>.waypoints and .plan with ``items`` (renumbered) and the manifest's item count."""
     old = read_waypoints(d / f"uav{sysid}.waypoints")
+    fenced = read_plan(d / f"uav{sysid}.plan", autopilot=old.autopilot)     # keep its geofence and rally points
     items = tuple(dataclasses.replace(it, seq=i) for i, it in enumerate(items))
-    m = Mission(items, autopilot=old.autopilot, cruise_speed_m_s=old.cruise_speed_m_s)
+    m = Mission(items, autopilot=old.autopilot, cruise_speed_m_s=old.cruise_speed_m_s, fence=fenced.fence,
+                rally=fenced.rally)
     (d / f"uav{sysid}.waypoints").write_text(format_waypoints(m), newline="")
     (d / f"uav{sysid}.plan").write_text(format_plan(m), newline="")
     edit_manifest(d, lambda man: [u.update(items=len(items)) for u in man["uavs"] if u["sysid"] == sysid])
@@ -200,7 +202,8 @@ def test_tail_pushed_out_of_a2a_range_fails_only_the_a2a_check(copy, data):
         pytest.fail("no clear direction to push the tail in")
     write_mission(copy, tail.sysid, items)
     r = review_plan(copy)
-    assert set(r.failed) == {"a2a_range"}
+    assert set(r.failed) == {"a2a_range", "geofence"}       # 200 m out: it leaves its own inclusion fence too
+    assert "leaves its inclusion fence" in r.check("geofence").detail
     assert float(r.check("a2a_range").figure.split()[1]) > 150
 
 
@@ -219,7 +222,7 @@ def test_landing_away_from_the_launch_spot_fails_the_way_home_check(copy, data):
     items[-1] = moved(data, items[-1], 0.0, 3.0)
     items[-2] = moved(data, items[-2], 0.0, 3.0)   # still descending straight down, 3 m off its spot
     write_mission(copy, head.sysid, items)
-    assert failed(copy) == {"way_home"}
+    assert failed(copy) - {"geofence"} == {"way_home"}    # its spot is at the fence's edge: 3 m may cut the margin
 
 
 def test_waypoint_above_the_band_fails_only_the_altitude_check(copy, data):
@@ -229,7 +232,8 @@ def test_waypoint_above_the_band_fails_only_the_altitude_check(copy, data):
     items[seq] = dataclasses.replace(items[seq], z=data.limit("alt_max_m") + 15.0)
     write_mission(copy, head.sysid, items)
     r = review_plan(copy)
-    assert set(r.failed) == {"altitude_band"}
+    assert set(r.failed) == {"altitude_band", "geofence"}   # 15 m above the band: within 10 m of the ceiling
+    assert "below its 190 m ceiling" in r.check("geofence").detail
     assert f"item {seq}" in r.check("altitude_band").detail
 
 
@@ -243,8 +247,8 @@ def test_raised_threshold_fails_only_the_coverage_check(copy):
 def test_tail_level_close_to_the_head_fails_only_the_separation_check(copy, data):
     tail = data.uavs[1]
     items = list(tail.mission.items)
-    for s in cruise_seqs(tail) + [tail.nav_seq[0]]:      # take-off and cruise 8 m higher: 2 m below the head
-        items[s] = dataclasses.replace(items[s], z=items[s].z + 8.0)
+    for s in cruise_seqs(tail) + [tail.nav_seq[0]]:      # take-off and cruise 10 m higher: 2 m below the head
+        items[s] = dataclasses.replace(items[s], z=items[s].z + 10.0)
     write_mission(copy, tail.sysid, items)
     r = review_plan(copy)
     assert set(r.failed) == {"separation"}
@@ -260,7 +264,8 @@ def test_no_fly_zone_over_an_hp_fails_only_the_no_fly_check(copy, data):
                              "geometry": {"type": "Polygon", "coordinates": [ring]}})
     (copy / "site.geojson").write_text(json.dumps(site))
     r = review_plan(copy)
-    assert set(r.failed) == {"no_fly"}
+    assert set(r.failed) == {"no_fly", "geofence"}          # the vehicles' fences do not know the new zone
+    assert "no exclusion fence covers no-fly feature" in r.check("geofence").detail
     assert "enters a no-fly zone" in r.check("no_fly").detail
 
 
@@ -293,7 +298,7 @@ def test_plan_file_differing_from_its_waypoints_fails_only_the_files_check(copy,
     u = data.uavs[2]
     items = list(u.mission.items)
     items[3] = dataclasses.replace(items[3], z=items[3].z + 1.0)
-    m = Mission(tuple(items), cruise_speed_m_s=u.mission.cruise_speed_m_s)
+    m = Mission(tuple(items), cruise_speed_m_s=u.mission.cruise_speed_m_s, fence=u.plan_fence, rally=u.plan_rally)
     (copy / u.plan_file).write_text(format_plan(m), newline="")
     r = review_plan(copy)
     assert set(r.failed) == {"files"}

@@ -53,12 +53,22 @@ def test_sysids_start_at_the_base_for_the_head_and_follow_for_tails():
         formation(tails=6, sysid_base=250, spacing_m=10.0, min_separation_m=5.0)
 
 
-def test_named_shapes_stack_every_uav_on_its_own_level_below_the_head():
-    f = formation(tails=4)
-    np.testing.assert_allclose(f.offsets_m[:, 2], [0, -10, -20, -30, -40])
-    assert swarm.head_alt_range_m(f, GRID) == (160.0, 180.0)
+def test_named_shapes_stack_every_uav_on_its_own_level_below_the_head_a_margin_above_separation():
+    f = formation(tails=4)                     # min_separation_m 10 + level_margin_m 2 (the defaults)
+    np.testing.assert_allclose(f.offsets_m[:, 2], [0, -12, -24, -36, -48])
+    assert swarm.head_alt_range_m(f, GRID) == (168.0, 180.0)
     g = formation(tails=2, level_step_m=25.0)
     np.testing.assert_allclose(g.offsets_m[:, 2], [0, -25, -50])
+    h = formation(tails=2, level_margin_m=3.5)
+    np.testing.assert_allclose(h.offsets_m[:, 2], [0, -13.5, -27])
+
+
+def test_levels_exactly_at_the_separation_are_refused_for_want_of_margin():
+    with pytest.raises(ConfigError, match=r"level_step_m = 10 m is less than .*10 \+ 2 m"):
+        formation(tails=2, level_step_m=10.0)
+    with pytest.raises(ConfigError, match=r"cruise 10\.0 m apart vertically .* = 10 \+ 2 m"):
+        formation(shape="custom", tails=1, offsets_m=((40, 0, -10),))
+    np.testing.assert_allclose(formation(tails=1, level_margin_m=0.0).offsets_m[:, 2], [0, -10])
 
 
 def test_formation_radius_coverage_altitude_and_tracks():
@@ -78,9 +88,9 @@ def test_formation_radius_coverage_altitude_and_tracks():
 
 def test_tail_beyond_a2a_range_minus_margin_is_refused_with_its_distance():
     with pytest.raises(ConfigError) as exc:
-        formation(shape="line", tails=6)         # tail sysid 6 at (90, 0, -50): 103.0 m
+        formation(shape="line", tails=6)         # tail sysid 6 at (90, 0, -60): 108.2 m
     msg = str(exc.value)
-    assert "tail sysid 6 is 103.0 m from the head" in msg
+    assert "tail sysid 6 is 108.2 m from the head" in msg
     assert "r_ij = 99.4 m minus margin 10 m" in msg
 
 
@@ -104,12 +114,14 @@ def test_two_uavs_on_levels_closer_than_separation_are_refused_even_if_far_apart
 
 
 def test_levels_that_do_not_fit_the_band_are_refused_with_the_span():
-    with pytest.raises(ConfigError, match=r"8 cruise levels .* span 70 m, more than the band .*120\.\.180 m \(60 m\)"):
-        formation(tails=7, spacing_m=20.0)
+    with pytest.raises(ConfigError, match=r"8 cruise levels .* span 84 m, more than the band .*120\.\.180 m \(60 m\)"):
+        formation(tails=7, spacing_m=20.0)          # 7 steps of 10 + 2 m
     narrow = GridConfig(alt_min_m=150.0, alt_max_m=170.0)
     with pytest.raises(ConfigError, match=r"span 30 m"):
-        swarm.build_formation(SwarmConfig(tails=3), narrow, R_IJ)
-    assert swarm.build_formation(SwarmConfig(tails=2), narrow, R_IJ).size == 3
+        swarm.build_formation(SwarmConfig(tails=3, level_margin_m=0.0), narrow, R_IJ)
+    assert swarm.build_formation(SwarmConfig(tails=2, level_margin_m=0.0), narrow, R_IJ).size == 3
+    with pytest.raises(ConfigError, match=r"span 24 m"):
+        swarm.build_formation(SwarmConfig(tails=2), narrow, R_IJ)
 
 
 def test_custom_offsets_must_match_tails_and_shape():

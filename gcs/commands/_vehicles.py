@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import threading
@@ -13,6 +14,7 @@ from ..config import LinkConfig, load_config
 from ..errors import LinkError, MissionFormatError
 from ..link import Link, connect, discover, load_key
 from ..mission.items import Mission
+from ..mission.qgc_plan import read_plan
 from ..mission.waypoints import read_waypoints
 
 
@@ -36,7 +38,7 @@ def link_config(args) -> LinkConfig:
 
 @dataclass(frozen=True)
 class PlannedUav:
-    """One UAV of a plan directory: its sysid, role and mission (read from its .waypoints file)."""
+    """One UAV of a plan directory: its sysid, role and mission (its .waypoints; fence and rally from its .plan)."""
 
     sysid: int
     role: str
@@ -62,7 +64,12 @@ def read_plan_uavs(directory: str | Path) -> tuple[str, list[PlannedUav]]:
             raise MissionFormatError(f"{d}/manifest.json: uav entry {u!r} needs 'sysid' and 'file'") from None
         if Path(file).name != file:
             raise MissionFormatError(f"{d}/manifest.json: uav {sysid} file {file!r} must be a file of the directory")
-        uavs.append(PlannedUav(sysid, role, d / file, read_waypoints(d / file, autopilot=autopilot)))
+        mission = read_waypoints(d / file, autopilot=autopilot)
+        plan_file = u.get("plan_file")
+        if isinstance(plan_file, str) and Path(plan_file).name == plan_file and (d / plan_file).is_file():
+            fenced = read_plan(d / plan_file, autopilot=autopilot)        # its geofence and rally points
+            mission = dataclasses.replace(mission, fence=fenced.fence, rally=fenced.rally)
+        uavs.append(PlannedUav(sysid, role, d / file, mission))
     if not uavs:
         raise MissionFormatError(f"{d}/manifest.json lists no UAVs")
     return autopilot, uavs

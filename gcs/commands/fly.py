@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import threading
 
-from ..errors import GcsError, SafetyError, VerifyError
+from ..errors import ConfigError, GcsError, SafetyError, VerifyError
 from ..link import download_mission, fly_swarm, verify_mission
 from ..link.flight import position
 from ..link.connection import m
@@ -20,9 +20,38 @@ def add_parser(sub) -> None:
     p.add_argument("dir", metavar="DIR", help="the plan directory that was uploaded")
     add_link_flags(p)
     p.add_argument("--timeout-s", type=float, default=3600.0, help="give up following after this (default 3600)")
-    p.add_argument("--spot-tolerance-m", type=float, default=5.0,
-                   help="each vehicle must stand this close to its planned launch spot (default 5 m)")
+    p.add_argument("--spot-tolerance-m", type=float, default=None,
+                   help="each vehicle must stand this close to its planned launch spot (m; default: the plan's "
+                        "manifest limits.launch_tolerance_m, derived from its separation, clearance and fence "
+                        f"margins; {FALLBACK_TOLERANCE_M:g} m for a manifest without it); may only be lowered")
     p.set_defaults(func=run)
+
+
+#: launch-spot tolerance (m) for a plan directory whose manifest does not state one (written by hand)
+FALLBACK_TOLERANCE_M = 5.0
+
+
+def spot_tolerance_m(plan_dir, requested: float | None) -> float:
+    """The launch-spot tolerance (m): the plan's ``limits.launch_tolerance_m`` (gcs/launch.py), or ``requested``
+    if smaller; a larger request is refused — it would let a vehicle eat the margins the plan checked."""
+    import json
+    import math
+    from pathlib import Path
+
+    try:
+        limits = json.loads((Path(plan_dir) / "manifest.json").read_text(encoding="utf-8")).get("limits") or {}
+    except (OSError, ValueError):
+        limits = {}
+    plan = limits.get("launch_tolerance_m")
+    if requested is not None and not (math.isfinite(requested) and requested >= 0):
+        raise ConfigError(f"--spot-tolerance-m {requested!r}: give a distance in metres >= 0")
+    if not isinstance(plan, (int, float)) or isinstance(plan, bool):
+        return FALLBACK_TOLERANCE_M if requested is None else requested
+    if requested is not None and requested > plan + 1e-9:
+        raise ConfigError(f"--spot-tolerance-m {requested:g} m is more than the plan allows ({plan:g} m, manifest "
+                          "limits.launch_tolerance_m): a vehicle that far off its spot could eat the separation, "
+                          "clearance or fence margin the plan checked; re-plan with a wider swarm.launch_spacing_m")
+    return float(plan if requested is None else requested)
 
 
 def check_on_spot(link, uav, tolerance_m: float) -> None:
@@ -39,7 +68,7 @@ def check_on_spot(link, uav, tolerance_m: float) -> None:
     if d > tolerance_m or alt > 2.0:
         raise SafetyError(f"sysid {uav.sysid}: stands {d:.1f} m from its launch spot ({home.lat_deg:.7f}, "
                           f"{home.lon_deg:.7f}) at {alt:.1f} m: place it there on the ground before flying "
-                          "(manifest.json uavs[].launch), or raise --spot-tolerance-m")
+                          f"(manifest.json uavs[].launch); the plan allows {tolerance_m:g} m")
 
 
 def geodesic_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
@@ -50,6 +79,7 @@ def geodesic_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
 
 def run(args) -> int:
     _autopilot, uavs = read_plan_uavs(args.dir)
+    tolerance = spot_tolerance_m(args.dir, args.spot_tolerance_m)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
     hp_of: dict[int, dict[int, int]] = {}      # sysid -> seq of a NAV_LOITER_TIME -> HP number (1-based)
@@ -73,7 +103,7 @@ def run(args) -> int:
                                     alt_tolerance_m=cfg.alt_tolerance_m)
             if not report.ok:
                 raise VerifyError(f"sysid {u.sysid}: {report.summary()} — not flying; run `gcs upload` first")
-            check_on_spot(by_sysid[u.sysid], u, args.spot_tolerance_m)
+            check_on_spot(by_sysid[u.sysid], u, tolerance)
         logs = fly_swarm(by_sysid, args.timeout_s, on_event)
     except GcsError:
         raise

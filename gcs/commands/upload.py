@@ -7,14 +7,15 @@ import threading
 import time
 
 from ..errors import GcsError, UploadError
-from ..link import download_mission, upload_mission, verify_mission
+from ..link import FENCE, RALLY, download_mission, upload_mission, verify_mission
 from ._vehicles import ProgressBars, add_link_flags, link_config, open_links, read_plan_uavs
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("upload", help="upload a plan to its vehicles, read it back and verify it",
                        description="Upload uav<sysid>.waypoints of a plan directory to the vehicle with that "
-                                   "sysid (all at once), read every mission back and compare every field. Exit 0 "
+                                   "sysid (all at once), then the geofence and rally points of its .plan, read "
+                                   "every mission, fence and rally list back and compare every field. Exit 0 "
                                    "only if every vehicle holds exactly its mission (fields the autopilot is "
                                    "known to rewrite are accepted and listed).")
     p.add_argument("dir", metavar="DIR", help="a directory written by `gcs plan --out DIR`")
@@ -71,8 +72,34 @@ def upload_one(link, uav, bars: ProgressBars) -> dict:
         row["status"] = f"{row['status']} ({upload_error.removeprefix(f'sysid {uav.sysid}: ')})"
     if report.rewrites:
         row["rewrites"] = rewrite_summary(report.rewrites)
-    bars.update(uav.sysid, len(back), len(items), "verified" if report.ok else "FAILED", force=True)
+    if report.ok:
+        extra = _upload_fence_rally(link, uav)
+        if extra.startswith("FAILED"):
+            row["ok"], row["status"] = False, f"sysid {uav.sysid}: {extra.removeprefix('FAILED: ')}"
+        elif extra:
+            row["status"] += f"; {extra}"
+    bars.update(uav.sysid, len(back), len(items), "verified" if row["ok"] else "FAILED", force=True)
     return row
+
+
+def _upload_fence_rally(link, uav) -> str:
+    """Upload the UAV's geofence and rally points, read each back and verify it: 'fence 33 and rally 1
+    items verified', '' when it has none, or 'FAILED: …' naming what the vehicle refused or holds."""
+    done = []
+    autopilot = link.vehicles[uav.sysid].autopilot_name
+    for kind, what, items in ((FENCE, "fence", uav.mission.fence), (RALLY, "rally", uav.mission.rally)):
+        if not items:
+            continue
+        try:
+            upload_mission(link, uav.sysid, items, mission_type=kind)
+            back = download_mission(link, uav.sysid, mission_type=kind)
+        except GcsError as exc:
+            return f"FAILED: {what}: {str(exc).removeprefix(f'sysid {uav.sysid}: ')}"
+        report = verify_mission(items, back, autopilot, alt_tolerance_m=link.config.alt_tolerance_m)
+        if not report.ok:
+            return f"FAILED: {what}: {report.summary()}"
+        done.append(f"{what} {len(items)}")
+    return f"{' and '.join(done)} items verified" if done else ""
 
 
 def run(args) -> int:

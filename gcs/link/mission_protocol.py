@@ -138,7 +138,8 @@ class _Upload:
             return self._fail(f"the vehicle refused the {self.n}-item {self.what} before asking for any item "
                               f"({name}) — upload again")
         if self.highest >= self.n - 1:
-            return self._fail(f"the vehicle rejected the {self.what} at the end ({name}) — upload again")
+            kept = f" — {self._holds()}" if self.type == FENCE else ""   # ArduPilot validates a fence whole
+            return self._fail(f"the vehicle rejected the {self.what} at the end ({name}){kept} — upload again")
         it = self.items[self.last_req]
         return self._fail(f"the vehicle answered item {self.last_req} ({command_name(it.command)}) with {name} — "
                           f"{self._holds(self.last_req)} — fix that item or upload again")

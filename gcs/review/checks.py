@@ -20,6 +20,8 @@ and altitudes to float32.
 ``endurance``      flight distance / cruise speed + dwell ≤ the usable endurance
 ``way_home``       last item NAV_LAND at the launch spot after a planned return leg
 ``nav_points``     the same number of nav points, and the same HP loiters, for every UAV
+``geofence``       inside each .plan's inclusion polygon, outside its exclusions, under the ceiling, by the
+                   fence margin; every no-fly zone fenced; a rally point at each launch spot (fence_check.py)
 =================  ==================================================================================
 """
 
@@ -39,6 +41,7 @@ from ..mission.items import command_name
 from ..mission.templates import load_template
 from ..radio import a2a_range_m, a2g_rate_bps, received_power_dbm
 from ..swarm import min_path_separation_m
+from .fence_check import check_geofence
 from .geometry import obstacle_clearance
 from .load import LAND_COMMANDS, C, PlanData, path_length_m, read_plan_dir
 
@@ -377,7 +380,7 @@ def run_checks(d: PlanData, *, endurance_s: float | None = None) -> Review:
     endurance, used = check_endurance(d, endurance_s)
     checks = (check_files(d), check_obstacles(d, clearance), check_no_fly(d), check_altitude(d), check_a2a(d),
               check_separation(d), check_coverage(d, covered), check_link_budget(d), check_items(d),
-              endurance, check_way_home(d), check_nav_points(d))
+              endurance, check_way_home(d), check_nav_points(d), check_geofence(d))
     return Review(checks, d, covered, tuple(c[0] for c in clearance), used)
 
 

@@ -66,6 +66,8 @@ class UavFlight:
     dwell_s: np.ndarray           # (N,) NAV_LOITER_TIME param1 per nav point (0 elsewhere)
     path_m: np.ndarray            # (P, 3) whole flight polyline, launch spot on the ground first
     cruise_speed_m_s: float       # the last DO_CHANGE_SPEED of the mission, else the manifest's
+    plan_fence: tuple = ()        # MAV_MISSION_TYPE_FENCE items of the .plan's geoFence
+    plan_rally: tuple = ()        # MAV_MISSION_TYPE_RALLY items of the .plan's rallyPoints
 
     @property
     def name(self) -> str:
@@ -232,18 +234,19 @@ def flown_path(mission: Mission, site: Site, launch_m: np.ndarray):
             _frozen(dwell), speed)
 
 
-def _plan_diff(wp: Mission, plan_path: Path) -> tuple[str, ...]:
+def _plan_diff(wp: Mission, plan_path: Path) -> tuple[tuple[str, ...], Mission | None]:
+    """(differences between the .waypoints and the .plan, the .plan's mission or None if unreadable)."""
     try:
         other = read_plan(plan_path, autopilot=wp.autopilot)
     except GcsError as exc:
-        return (str(exc),)
+        return (str(exc),), None
     if len(other.items) != len(wp.items):
-        return (f"{plan_path.name} holds {len(other.items)} items, the .waypoints {len(wp.items)}",)
+        return (f"{plan_path.name} holds {len(other.items)} items, the .waypoints {len(wp.items)}",), other
     out = []
     for a, b in zip(wp.items, other.items):
         for d in wire_diff(a, b):
             out.append(f"{plan_path.name} item {a.seq}: {d}")
-    return tuple(out)
+    return tuple(out), other
 
 
 def _uav(directory: Path, u: dict, m: dict, site: Site, autopilot: str) -> UavFlight:
@@ -264,8 +267,10 @@ def _uav(directory: Path, u: dict, m: dict, site: Site, autopilot: str) -> UavFl
     path, nav, seqs, cmds, dwell, speed = flown_path(mission, site, launch)
     if not math.isfinite(speed):
         speed = float(m["mission"]["cruise_speed_m_s"])
-    return UavFlight(sysid, str(u.get("role")), file, plan_file, mission, _plan_diff(mission, directory / plan_file),
-                     _frozen(off), _frozen(launch), _frozen(home), items, nav, seqs, cmds, dwell, path, speed)
+    diff, plan = _plan_diff(mission, directory / plan_file)
+    return UavFlight(sysid, str(u.get("role")), file, plan_file, mission, diff,
+                     _frozen(off), _frozen(launch), _frozen(home), items, nav, seqs, cmds, dwell, path, speed,
+                     plan.fence if plan is not None else (), plan.rally if plan is not None else ())
 
 
 def read_plan_dir(directory: str | Path) -> PlanData:
