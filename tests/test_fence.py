@@ -189,10 +189,12 @@ def test_fly_refuses_a_spot_tolerance_larger_than_the_plan_allows(plan_dir):
     from gcs.commands.fly import spot_tolerance_m
     from gcs.errors import ConfigError
 
-    assert spot_tolerance_m(plan_dir, None) == 2.5
-    assert spot_tolerance_m(plan_dir, 1.0) == 1.0
+    man = _man(plan_dir)
+    assert spot_tolerance_m(man, None) == 2.5
+    assert spot_tolerance_m(man, 1.0) == 1.0
     with pytest.raises(ConfigError, match=r"--spot-tolerance-m 5 m is more than the plan allows \(2.5 m"):
-        spot_tolerance_m(plan_dir, 5.0)
+        spot_tolerance_m(man, 5.0)
+    assert spot_tolerance_m({}, None) == 5.0                          # a hand-written manifest: the old default
 
 
 # --- the review's geofence check, broken on purpose ------------------------------------------------
