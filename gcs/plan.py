@@ -10,6 +10,12 @@ for every UAV of the swarm wherever it sits in the formation, so every UAV's
 path — the head's shifted by its offset — keeps the clearance.  The whole
 flights (take-off, join, cruise, return, landing) are then checked again on the
 true obstacles and for pairwise separation; a plan that fails is refused.
+
+Hover formation (:mod:`gcs.footprint`): at each HP the tails leave their cruise
+slots for their service stations (within r_ij − margin of the head, C3) and
+come back before the swarm moves on; the station moves are checked on the true
+obstacles like every other segment, and the HPs are chosen against the
+footprint those stations really serve (a GU within d_jm, slant, of a tail).
 """
 
 from __future__ import annotations
@@ -28,17 +34,19 @@ from .config import PlanConfig
 from .deploy import Deployment, select_hps
 from .errors import ConfigError, EnduranceError, PlanningError, SafetyError, UnreachableError
 from .fence import Fence, build_fence, check_fence, exclusion_rings, with_fence
+from .footprint import HoverFormation, hover_reach_m, station_fractions
 from .grid import Grid, build_grid
 from .launch import launch_tolerance_m
 from .mission.build import build_mission
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
-from .radio import a2a_range_m, swarm_radius_m
+from .hover import coverage_model, hover_of
+from .radio import a2a_range_m
 from .route import Route, plan_route
 from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
-                    head_alt_range_m, launch_spots, swarm_paths, tracks_for)
+                    head_alt_range_m, hover_tracks, launch_spots, swarm_paths)
 from .trajectory.search import cube_graph, distances_from, pairwise_costs
 from .trajectory.smooth import segment_is_clear
 
@@ -56,6 +64,8 @@ class Sortie:
     separation_m: float          # least distance between any two UAVs' paths in this sortie
     missions: tuple[Mission, ...]
     return_note: str = ""        # how the way home was chosen when the template asks for RTL
+    tracks_m: tuple[np.ndarray, ...] = ()  # every UAV's cruise track with its hover moves (head first)
+    loiter_index: tuple[int, ...] = ()     # index in tracks_m of the loiter at each of its HPs
     fences: tuple[Fence, ...] = ()   # every UAV's geofence and rally point (gcs/fence.py)
     launch_tolerance_m: float = math.nan   # how far a vehicle may stand off its spot (gcs/launch.py)
 
@@ -77,13 +87,14 @@ class SwarmPlan:
     world: Grid                  # the true band and obstacles (clearance only)
     planning: Grid               # the head's grid: formation-dilated, stack-raised obstacles
     deployment: Deployment
-    radius_m: float              # r_s at the coverage altitude
-    coverage_alt_m: float        # the highest altitude a UAV hovers at (smallest radius, eq. 13)
+    radius_m: float              # r_s: inscribed radius of the served footprint with the head at coverage_alt_m
+    coverage_alt_m: float        # the head's nominal hover altitude, where r_s holds
     spots_m: np.ndarray          # (K+1, 2) launch spots, east/north m from home (one row for every sortie)
     sorties: tuple[Sortie, ...]
     split: SortieSplit | None = None   # the sortie split when more than one flight is needed
     boundary_m: object = None    # flight boundary (shapely, local m) or None (--boundary none)
     notes: tuple[str, ...] = ()  # warnings about the plan (e.g. share of the flight outside the area)
+    hover: HoverFormation | None = None   # cruise slots and service stations (gcs/footprint.py)
 
     def _only(self, what: str) -> Sortie:
         if len(self.sorties) != 1:
@@ -151,8 +162,10 @@ def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
     gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
     zone, fence = limits
     r = formation_radius_m(formation)
-    # the head keeps the formation radius inside the boundary, so every tail stays inside it
-    inside = None if fence is None else (shapely.buffer(fence, -r, quad_segs=16) if r > 0 else fence)
+    # the head keeps the formation radius inside the boundary, so every tail stays inside it; plus half
+    # a cube diagonal, as for the obstacles (planning_site): the tail's cells are not the head's
+    shrink = r + (cfg.grid.cell_m * math.sqrt(2.0) / 2.0 if r > 0 else 0.0)
+    inside = None if fence is None else (shapely.buffer(fence, -shrink, quad_segs=16) if r > 0 else fence)
     return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
                       cover=zone, inside=inside)
 
@@ -184,14 +197,13 @@ def _home_cell(grid: Grid, k: int) -> tuple[int, int, int]:
     return int(free[best, 0]), int(free[best, 1]), int(k)
 
 
-def _spot_ok(site: Site, world: Grid, formation: Formation, track: np.ndarray,
-             clearance_m: float, band: tuple[float, float] | None = None) -> Callable[[np.ndarray], str | None]:
+def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m: float,
+             band: tuple[float, float] | None = None) -> Callable[[np.ndarray], str | None]:
     """Launch spots must stand clear of every obstacle (by the clearance) and outside no-fly zones,
     and each UAV's level transit between its spot and its slot must be clear too; returns why not."""
     named = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
             [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
     tree = shapely.STRtree([g for g, _ in named]) if named else None
-    tracks = tracks_for(track, formation)
 
     def accept(spots: np.ndarray) -> str | None:
         pts = shapely.points(np.asarray(spots, dtype=float))
@@ -297,9 +309,12 @@ def _leg_estimates_m(steps: np.ndarray, nodes: np.ndarray, cell_m: float) -> np.
         return np.where(manhattan > 0, straight * steps / manhattan, 0.0)
 
 
-def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, home, radius, hover_alt, tick):
-    """HPs on ``planning``, then one sortie, or the sortie split when one flight exceeds the endurance."""
-    dep = select_hps(site.users, _reachable(planning, home), radius, hover_alt, cfg.deploy, cfg.seed)
+def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, home, hover, hover_alt, tick):
+    """HPs on ``planning`` against the served footprint, then one sortie, or the sortie split when one
+    flight exceeds the endurance."""
+    reach = _reachable(planning, home)
+    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
+    dep = select_hps(site.users, reach, model, hover_alt, cfg.deploy, cfg.seed)
     nodes = np.vstack([np.asarray(home, dtype=np.int64).reshape(1, 3), dep.cells])
     labels = ("home",) + tuple(f"HP {i}" for i in range(1, dep.n_hps + 1))
     graph = cube_graph(planning, 6)
@@ -310,7 +325,7 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
             idx = [v - 1 for v in g]
             routes.append(plan_route(planning, home, dep.cells[idx], cfg.trajectory, cfg.seed, progress=tick,
                                      labels=("home",) + tuple(labels[v] for v in g), graph=graph))
-        return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes)
+        return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep)
 
     try:
         return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
@@ -318,7 +333,9 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
         if template.usable_endurance_s is None or dep.n_hps < 2:
             raise
     cost_m = _leg_estimates_m(pairwise_costs(graph, nodes, labels=list(labels)), nodes, planning.cell_m)
-    model = SortieModel(template.cruise_speed_m_s, template.dwell_s,
+    # each HP also costs every tail its move out to the station and back (gcs/footprint.py)
+    moves = 2.0 * float(np.max(np.linalg.norm(hover.station_m - hover.cruise_m, axis=1)))
+    model = SortieModel(template.cruise_speed_m_s, template.dwell_s + moves / template.cruise_speed_m_s,
                         _overhead_s(formation, cfg, planning, home, template), template.usable_endurance_s)
     for _attempt in range(_SPLIT_ATTEMPTS):
         split = split_sorties(cost_m, model, labels=list(labels))
@@ -335,20 +352,20 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
+    hover = hover_of(cfg, formation)
     limits = _limits(site, cfg, formation)
-    # the head may fly anywhere on its grid (bbox + R), a tail R farther out: the true grid spans both
-    world = build_grid(site, cfg.grid, extra_margin_m=2 * formation_radius_m(formation) + cfg.grid.cell_m,
-                       cover=limits[0], inside=limits[1])
+    # the head may fly anywhere on its grid (bbox + R), a tail its hover reach farther out
+    world = build_grid(site, cfg.grid, extra_margin_m=formation_radius_m(formation) + hover_reach_m(hover)
+                       + cfg.grid.cell_m, cover=limits[0], inside=limits[1])
     planning = _planning_grid(site, cfg, formation, limits)
     k0 = planning.layer_of(cfg.radio.altitude_m)
     hover_alt = float(planning.z_m[k0])
-    coverage_alt = float(planning.z_m.max() + formation.offsets_m[:, 2].max())
-    radius = swarm_radius_m(coverage_alt, cfg.radio)
+    coverage_model(cfg, hover, hover_alt)          # refuse a --radius beyond the link model first
     home = _home_cell(planning, k0)
     tick = (lambda d, t: progress("route", d, t)) if progress else None
     try:
         dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, radius, hover_alt, tick)
+                                                       home, hover, hover_alt, tick)
     except _LevelSafetyError as exc:
         if not exc.changes_level:
             raise SafetyError(str(exc)) from None
@@ -356,10 +373,10 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
         home = _home_cell(planning, 0)
         dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, radius, hover_alt, tick)
+                                                       home, hover, hover_alt, tick)
     notes = _boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
-    return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, radius, coverage_alt,
-                     spots, sorties, split, limits[1], notes)
+    return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, dep.radius_m, hover_alt,
+                     spots, sorties, split, limits[1], notes, hover)
 
 
 def _boundary_notes(site: Site, paths, fence) -> tuple[str, ...]:
@@ -371,64 +388,66 @@ def _boundary_notes(site: Site, paths, fence) -> tuple[str, ...]:
             "--boundary area keeps every UAV inside it",)
 
 
-def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes):
+def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep):
     """One launch row for every sortie, then each sortie's flights checked and turned into missions."""
     try:
-        return _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes)
+        return _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes, dep)
     except _LevelSafetyError as exc:
         exc.changes_level = any(np.ptp(r.polyline_m[:, 2]) > 0 for r in routes)
         raise
 
 
-def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes):
+def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes, dep):
+    hps = [tuple(g[v - 1] - 1 for v in r.order[1:]) for g, r in zip(groups, routes)]
+    flown = [hover_tracks(r.polyline_m, r.hp_vertex, formation, dep.offsets_m[list(h)]) for r, h in zip(routes, hps)]
     whole = np.vstack([routes[0].polyline_m] + [r.polyline_m[1:] for r in routes[1:]])   # every tour starts and
-    accept = _spot_ok(site, world, formation, whole, cfg.grid.clearance_m,   # ends at the home cube
-                      _band(cfg))
+    tracks = [np.vstack([f[0][u] for f in flown]) for u in range(formation.size)]      # ends at the home cube
+    accept = _spot_ok(site, world, formation, tracks, cfg.grid.clearance_m, _band(cfg))
     try:
-        spots = _launch_row(cfg, formation, whole, accept)
+        spots = _launch_row(cfg, formation, whole, accept, tracks)
     except SafetyError as exc:
         raise _LevelSafetyError(str(exc)) from None
     fence = _limits(site, cfg, formation)[1]
     sorties = []
     exclusions = exclusion_rings(site)
-    for k, (group, route) in enumerate(zip(groups, routes)):
+    for k, (group, route, (tracks, loiter)) in enumerate(zip(groups, routes, flown)):
         where = f"sortie {k + 1} of {len(routes)}: " if len(routes) > 1 else ""
         track = route.polyline_m
         try:
             _check_a2a_at_launch(formation, spots, track)
-            paths = swarm_paths(track, formation, spots)
+            paths = swarm_paths(track, formation, spots, tracks=tracks)
             sep = check_separation(paths, formation)
         except SafetyError as exc:
             raise _LevelSafetyError(where + str(exc)) from None
         try:
             rtl, rtl_note = False, ""
             if template.return_mode == "rtl":
-                rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, track, route.hp_vertex, spots,
-                                                          _band(cfg))
+                rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, tracks, loiter, spots, _band(cfg))
                 if rtl:
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
             verify_flights(site, world, formation, paths, cfg.grid.clearance_m, _band(cfg))
             check_inside(paths, fence, [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
             check_endurance(formation, paths, template, len(group))
-            tracks = tracks_for(track, formation)
             fences = tuple(build_fence(p, spots[u], float(tracks[u][0, 2]), exclusions, cfg.fence, cfg.grid)
                            for u, p in enumerate(paths))
             for u, (p, geofence) in enumerate(zip(paths, fences)):
                 check_fence(p, geofence, formation.name(u))
-            missions = tuple(with_fence(build_mission(site.frame, spots[u], t, route.hp_vertex, template, autopilot,
-                                                      uav=formation.name(u), rtl=rtl), fences[u], site.frame)
+            missions = tuple(with_fence(build_mission(site.frame, spots[u], t, loiter, template, autopilot,
+                                                      uav=formation.name(u), rtl=rtl,
+                                                      rtl_from=max(loiter) + 1 if loiter else None),
+                                        fences[u], site.frame)
                              for u, t in enumerate(tracks))
             tolerance = launch_tolerance_m(site, formation, paths, cfg.grid.clearance_m, cfg.fence.margin_m)
         except EnduranceError as exc:
             raise EnduranceError(where + str(exc), exc.excess_s) from None
         except SafetyError as exc:
             raise SafetyError(where + str(exc)) from None
-        hps = tuple(group[v - 1] - 1 for v in route.order[1:])
-        sorties.append(Sortie(hps, route, tuple(paths), sep, missions, rtl_note, fences, tolerance))
+        sorties.append(Sortie(hps[k], route, tuple(paths), sep, missions, rtl_note, tuple(tracks), tuple(loiter),
+                              fences, tolerance))
     return spots, tuple(sorties)
 
 
-def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, track: np.ndarray,
+def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tracks,
                 hp_vertex, spots: np.ndarray, band: tuple[float, float] | None = None
                 ) -> tuple[bool, str, list[np.ndarray]]:
     """Whether every UAV may end with RTL: a straight line home at its own level, clear of everything.
@@ -436,14 +455,15 @@ def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tr
     ArduCopter's RTL returns at the current altitude when it is above RTL_ALT, so each UAV keeps
     its own cruise level on the way home provided RTL_ALT is at most the lowest level.
     """
-    levels = track[:, 2].min() + formation.offsets_m[:, 2]
+    levels = tracks[0][:, 2].min() + formation.offsets_m[:, 2]
     if template.rtl_alt_m is not None and template.rtl_alt_m > levels.min() + 1e-6:
         raise SafetyError(f"template {template.name}: rtl_alt_m = {template.rtl_alt_m:g} m is above the lowest "
                           f"cruise level ({levels.min():g} m): RTL would climb the UAVs to one common altitude "
                           "and break their separation; lower rtl_alt_m or use return_mode = 'planned'")
-    last = max(hp_vertex) if hp_vertex else len(track) - 1
+    # after the last HP's loiter each UAV is back in its cruise slot (one vertex on)
+    last = max(hp_vertex) + 1 if hp_vertex else len(tracks[0]) - 1
     paths = []
-    for t, (e, n) in zip(tracks_for(track, formation), np.asarray(spots, dtype=float)):
+    for t, (e, n) in zip(tracks, np.asarray(spots, dtype=float)):
         end = t[last]
         if not segment_is_clear(world, end, (e, n, end[2]), band_m=band):
             return False, (f"RTL not used: the straight line home of {formation.name(len(paths))} is blocked; "
@@ -454,9 +474,9 @@ def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tr
     return True, "RTL after the last HP: every straight line home is clear at the UAV's own level", paths
 
 
-def _launch_row(cfg, formation, track, accept) -> np.ndarray:
+def _launch_row(cfg, formation, track, accept, tracks=None) -> np.ndarray:
     if cfg.swarm.launch_spots_m is None and cfg.swarm.launch_bearing_deg is None:
-        bearing = best_launch_bearing_deg(formation, cfg.swarm, track, accept=accept)
+        bearing = best_launch_bearing_deg(formation, cfg.swarm, track, accept=accept, tracks=tracks)
     else:
         bearing = None
     spots = launch_spots(formation, cfg.swarm, bearing_deg=bearing, head_track=track)
