@@ -26,8 +26,9 @@ def _plan(tmp_path, template, *extra):
 
 
 def test_clear_straight_lines_home_end_every_mission_with_rtl(tmp_path, rtl_template):
+    # band 40–110 m: the five levels 12 m apart (levels 108 … 60 m) keep every straight line home clear
     out, man = _plan(tmp_path, rtl_template, "--area", "examples/kawasaki_site.geojson",
-                     "--alt-min", "30", "--alt-max", "100", "--cell", "10")
+                     "--alt-min", "40", "--alt-max", "110", "--cell", "10")
     assert man["mission"]["return"] == "rtl"
     for uav in man["uavs"]:
         items = read_waypoints(out / uav["file"]).items
@@ -40,7 +41,8 @@ def test_clear_straight_lines_home_end_every_mission_with_rtl(tmp_path, rtl_temp
 
 
 def test_a_blocked_line_home_falls_back_to_the_planned_return_and_says_so(tmp_path, rtl_template):
-    out, man = _plan(tmp_path, rtl_template, "--area", "examples/paper_site.geojson")
+    # the paper site with K-means HPs: a building stands on a tail's straight line home
+    out, man = _plan(tmp_path, rtl_template, "--area", "examples/paper_site.geojson", "--hp-method", "kmeans")
     assert man["mission"]["return"] == "planned"
     assert "RTL not used" in man["mission"]["return_note"] and "blocked" in man["mission"]["return_note"]
     for uav in man["uavs"]:
