@@ -6,7 +6,12 @@
 1. upload (and read-back) time of a 1,000-item mission over TCP loopback;
 2. 50 uploads of a 200-item mission under 30 % loss and 10 % duplication in both directions:
    how many verified, and the time against the same 50 uploads lossless;
-3. 20 vehicles uploaded at once (200 items each), all read back and verified.
+3. 20 vehicles uploaded at once (200 items each), all read back and verified;
+4. upload speed (``--speed``): a 600-item mission uploaded 3 times by gcs and by MAVSDK 4.1's
+   ``mission_raw`` against the same mock vehicle, with and without a vehicle's pace (its main loop
+   at 400 Hz, as ArduCopter's, and a processing delay): the upload time, the response latency
+   the vehicle sees (its MISSION_REQUEST written → the item read) and gcs's own latency (the
+   request read off the socket → the item written), each as median / p90 / p99 / max.
 
 The mock keeps ArduPilot's timers (re-request after 1 s, give up after 8 s) and the link uses the
 default LinkConfig, so the figures are those a user gets.
@@ -15,13 +20,20 @@ default LinkConfig, so the figures are those a user gets.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import statistics
+import subprocess
+import tempfile
 import sys
 import threading
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
 from gcs.config import LinkConfig  # noqa: E402
 from gcs.link import connect, download_mission, upload_mission, verify_mission  # noqa: E402
@@ -109,10 +121,108 @@ def bench_swarm(vehicles: int, n_items: int) -> None:
           f"all uploaded and read back in {wall:.2f} s (slowest vehicle {slowest:.2f} s)")
 
 
+def _dist_ms(xs) -> str:
+    """'median / p90 / p99 / max' of seconds ``xs``, in ms."""
+    if not xs:
+        return "-"
+    q = np.percentile(np.asarray(xs, dtype=float) * 1e3, [50, 90, 99, 100])
+    return " / ".join(f"{v:.3f}" for v in q)
+
+
+@contextlib.contextmanager
+def mock_process(n_items: int, pace: dict, stats: dict):
+    """``python -m sitl_mock`` in its own process (no GIL shared with the client), one ArduPilot vehicle;
+    yields its TCP port; on exit ``stats["waits"]`` holds its request → item waits (s)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        ports, waits = Path(tmp) / "ports.json", Path(tmp) / "stats.json"
+        cmd = [sys.executable, "-m", "sitl_mock", "--vehicles", "1", "--base-port", "0", "--boot-s", "0",
+               "--max-items", str(n_items + 100), "--ports-file", str(ports), "--stats-file", str(waits)]
+        for key, flag in (("loop_hz", "--loop-hz"), ("processing_ms", "--processing-ms")):
+            if key in pace:
+                cmd += [flag, str(pace[key])]
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL)
+        try:
+            end = time.monotonic() + 30
+            while not ports.exists():
+                if time.monotonic() > end or proc.poll() is not None:
+                    raise RuntimeError("sitl_mock did not start")
+                time.sleep(0.05)
+            yield json.loads(ports.read_text())["vehicles"][0]["port"]
+        finally:
+            proc.terminate()
+            proc.wait(30)
+        stats["waits"] = json.loads(waits.read_text())["1"] if waits.exists() else []
+
+
+def _mavsdk_upload_s(port: int, items, repeats: int) -> list[float] | str:
+    """Seconds of ``repeats`` MAVSDK MissionRaw.upload_mission calls (the native 4.x binding), or why not."""
+    try:
+        import mavsdk
+        from mavsdk.plugins.mission_raw import MissionItem as RawItem, MissionRaw, MissionRawResult
+    except (ImportError, OSError) as exc:
+        return f"MAVSDK not loadable: {exc}"
+    mavsdk.log_subscribe(lambda *a: True)
+    sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION))
+    try:
+        sdk.add_any_connection(f"tcpout://127.0.0.1:{port}")
+        system = sdk.first_autopilot(5.0)
+        if system is None:
+            return "MAVSDK found no autopilot"
+        mr = MissionRaw(system)
+        fields = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4",
+                  "x", "y", "z", "mission_type")
+        raw = [RawItem(**{k: getattr(it, k) for k in fields}) for it in items]
+        times = []
+        for _ in range(repeats):
+            done, out = threading.Event(), {}
+            t0 = time.perf_counter()
+            mr.upload_mission_async(raw, lambda r, *x: (out.update(r=r, t=time.perf_counter()), done.set()))
+            if not done.wait(60) or out["r"] != MissionRawResult.SUCCESS:
+                return f"MAVSDK upload failed: {out.get('r')}"
+            times.append(out["t"] - t0)
+        return times
+    finally:
+        sdk.destroy()
+        mavsdk.log_unsubscribe()
+
+
+def bench_speed(n_items: int, repeats: int) -> None:
+    """Section 4 of the module docstring."""
+    mission = sample_mission(n_items - 4)
+    paces = [("none: answers at once", {}),
+             ("main loop 400 Hz (`--loop-hz 400`, ArduCopter's)", {"loop_hz": 400.0}),
+             ("400 Hz + 1 ms processing (`--processing-ms 1`)", {"loop_hz": 400.0, "processing_ms": 1.0})]
+    print(f"[4] {len(mission.items)}-item upload over TCP loopback, mock in its own process, {repeats} runs per "
+          "client (upload: median, min–max; latencies in ms: median / p90 / p99 / max):\n")
+    print("| vehicle pace | client | upload | vehicle-seen wait per item | gcs's own response |")
+    print("|---|---|---|---|---|")
+    for name, pace in paces:
+        gcs_stats, sdk_stats = {}, {}
+        with mock_process(n_items, pace, gcs_stats) as port, connect(f"tcp:127.0.0.1:{port}",
+                                                                    config=LinkConfig()) as lk:
+            runs = [upload_mission(lk, 1, mission.items) for _ in range(repeats)]
+        with mock_process(n_items, pace, sdk_stats) as port:
+            sdk = _mavsdk_upload_s(port, mission.items, repeats)
+        up = [r.elapsed_s for r in runs]
+        own = [x for r in runs for x in getattr(r, "response_s", ())]
+        print(f"| {name} | gcs | {statistics.median(up):.3f} s ({min(up):.3f}–{max(up):.3f}) | "
+              f"{_dist_ms(gcs_stats['waits'])} | {_dist_ms(own)} |")
+        if isinstance(sdk, str):
+            print(f"| {name} | MAVSDK 4.1 | {sdk} | | |")
+        else:
+            print(f"| {name} | MAVSDK 4.1 mission_raw | {statistics.median(sdk):.3f} s ({min(sdk):.3f}–{max(sdk):.3f}) | "
+                  f"{_dist_ms(sdk_stats['waits'])} | – |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller runs (10 lossy uploads, 5 vehicles)")
+    ap.add_argument("--speed", action="store_true", help="only section 4, the upload speed against MAVSDK")
+    ap.add_argument("--runs", type=int, default=3, help="section 4: uploads per client and pace (default 3)")
     a = ap.parse_args()
+    if a.speed:
+        bench_speed(600, a.runs)
+        return 0
     if a.quick:
         bench_big_mission(1000, 1)
         bench_lossy(10, 5, 200)
@@ -121,6 +231,7 @@ def main() -> int:
         bench_big_mission(1000, 5)
         bench_lossy(50, 10, 200)
         bench_swarm(20, 200)
+        bench_speed(600, a.runs)
     return 0
 
 

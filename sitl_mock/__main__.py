@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 from pathlib import Path
@@ -75,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duplicate", type=_prob, default=0.0, help="packet duplication probability")
     p.add_argument("--reorder", type=_prob, default=0.0, help="probability a packet is held behind the next")
     p.add_argument("--latency-ms", type=float, default=0.0, help="one-way latency added to every packet")
+    p.add_argument("--processing-ms", type=float, default=0.0,
+                   help="the vehicle handles each incoming packet this long after it arrives (default 0)")
+    p.add_argument("--loop-hz", type=float, default=0.0,
+                   help="... at the next tick of a main loop at this rate (ArduCopter: 400; default 0: at once)")
+    p.add_argument("--stats-file", type=Path,
+                   help="on exit, write JSON {sysid: [s, ...]}: every upload's MISSION_REQUEST → item waits")
     p.add_argument("--seed", type=int, default=0, help="seed of the fault generator")
     p.add_argument("--fail", type=_fail, default=FailMode.FailNone,
                    help="QGroundControl MockLink failure mode, e.g. FailWriteRequest1NoResponse")
@@ -126,6 +133,7 @@ def config_from_args(a: argparse.Namespace) -> FleetConfig:
                        speedup=a.speedup, signing_key=a.signing_key, require_signing=a.require_signing,
                        faults=FaultConfig(a.loss, a.duplicate, a.reorder, a.latency_ms, a.seed),
                        fail=a.fail, fail_ack=a.fail_ack, state_dir=a.state_dir,
+                       processing_ms=a.processing_ms, loop_hz=a.loop_hz,
                        timing=Timing(rerequest_s=a.rerequest_s, upload_timeout_s=a.upload_timeout_s))
     return FleetConfig(vehicles=len(spots) or a.vehicles, base_port=a.base_port, sysid_base=a.sysid_base,
                        udp=a.udp, host=a.host, vehicle=vc, spots=spots)
@@ -152,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         fleet.stop()
+        if args.stats_file:
+            args.stats_file.write_text(json.dumps({v.sysid: v.item_waits_s for v in fleet.vehicles}), encoding="utf-8")
     return 0
 
 

@@ -36,6 +36,8 @@ class Channel:
         self.faults_in = LinkFaults(vehicle.cfg.faults, 2 * sid)
         self.faults_out = LinkFaults(vehicle.cfg.faults, 2 * sid + 1)
         self.closed = False
+        self.requests_sent: dict[tuple[int, int], float] = {}   # (mission type, seq) -> first request written
+        self._last_at = 0.0                                      # loop time of the latest delayed delivery
 
     def close(self) -> None:
         """Stop sending and close the connection (TCP)."""
@@ -43,15 +45,35 @@ class Channel:
         if self._close is not None:
             self._close()
 
+    def _pace_s(self, delay: float) -> float:
+        """``delay`` plus the vehicle's processing time, rounded up to its next main-loop tick."""
+        cfg = self.vehicle.cfg
+        delay += cfg.processing_ms / 1000.0
+        if cfg.loop_hz > 0:
+            period = 1.0 / cfg.loop_hz
+            delay += (-(self.loop.time() + delay)) % period
+        return delay
+
+    def _time_item(self, msg) -> None:
+        """Round trip seen by the vehicle: its MISSION_REQUEST written → the ground station's item read."""
+        kind = msg.get_type()
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            sent = self.requests_sent.pop((msg.mission_type, msg.seq), None)
+            if sent is not None:
+                self.vehicle.item_waits_s.append(self.loop.time() - sent)
+
     def feed(self, data: bytes) -> None:
         """Bytes from the ground station: parse, then hand each message to the vehicle (through faults)."""
         msgs = self.parser.parse_buffer(data) or []
         for msg in msgs:
+            self._time_item(msg)
             for delay in self.faults_in.plan():
+                delay = self._pace_s(delay)
                 if delay <= 0:
                     self.vehicle.receive(msg, self)
-                else:
-                    self.loop.call_later(delay, self._deliver, msg)
+                else:           # strictly later than the last one: packets of one tick keep their order
+                    self._last_at = max(self.loop.time() + delay, self._last_at + 1e-9)
+                    self.loop.call_at(self._last_at, self._deliver, msg)
 
     def _deliver(self, msg) -> None:
         if not self.closed:
@@ -65,6 +87,8 @@ class Channel:
             self.encoder.signing.timestamp = self.vehicle.next_sign_timestamp()
         buf = msg.pack(self.encoder)
         self.encoder.seq = (self.encoder.seq + 1) % 256
+        if msg.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+            self.requests_sent.setdefault((msg.mission_type, msg.seq), self.loop.time())
         for delay in self.faults_out.plan():
             if delay <= 0:
                 self._safe_write(buf)

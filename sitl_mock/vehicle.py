@@ -55,6 +55,10 @@ class VehicleConfig:
     params: dict = field(default_factory=dict)
     #: the mock's old ways: telemetry unasked, no warm-up, no auto-disarm, arm in any mode, AUTO + arm flies
     permissive: bool = False
+    #: a real vehicle's pace: each incoming packet is handled this long after it arrives (ms) ...
+    processing_ms: float = 0.0
+    #: ... at the next tick of its main loop (Hz; 0: at once).  ArduCopter's loop runs at 400 Hz.
+    loop_hz: float = 0.0
 
 
 class Vehicle:
@@ -78,6 +82,7 @@ class Vehicle:
                     self.items[t] = saved
         self.servers = {t: MissionServer(self, t) for t in _TYPES}
         self.channels: list = []
+        self.item_waits_s: list[float] = []   # MISSION_REQUEST written → its item read (transport.Channel)
         self.dirty = False
         self.armed = False
         self.mode = COPTER_MODES["STABILIZE"] if self.autopilot != "px4" else 0

@@ -148,6 +148,10 @@ class Link:
         self._send_lock = threading.Lock()
         self._subs: tuple[Subscription, ...] = ()
         self._subs_lock = threading.Lock()
+        #: sysid -> callable run on the reader thread for each of its messages, before any subscription
+        self._responders: dict[int, object] = {}
+        #: time.monotonic() when the reader got the bytes it is parsing now (for response latencies)
+        self.t_read = 0.0
         self._vehicles: dict[int, VehicleInfo] = {}
         self.texts: dict[int, deque[str]] = defaultdict(lambda: deque(maxlen=20))
         self.signed_seen: set[int] = set()
@@ -197,6 +201,7 @@ class Link:
                 self.closed = True
                 break
             if data:
+                self.t_read = time.monotonic()
                 for msg in self._parser.parse_buffer(data) or []:
                     self._dispatch(msg)
             now = time.monotonic()
@@ -224,6 +229,9 @@ class Link:
                                                     msg.base_mode, msg.custom_mode, time.monotonic(), signed)
         elif kind == "STATUSTEXT":
             self.texts[sysid].append(msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace"))
+        responder = self._responders.get(sysid)
+        if responder is not None:
+            responder(msg)
         for sub in self._subs:
             if (sub.sysid is None or sub.sysid == sysid) and kind in sub.types:
                 sub.q.put(msg)
@@ -234,6 +242,14 @@ class Link:
         with self._subs_lock:
             self._subs = self._subs + (sub,)
         return sub
+
+    def respond(self, sysid: int, fn) -> None:
+        """Run ``fn(msg)`` on the reader thread for every message of ``sysid`` as soon as it is parsed
+        (``fn=None`` stops): a mission upload answers each request from there without a thread hop."""
+        if fn is None:
+            self._responders.pop(sysid, None)
+        else:
+            self._responders[sysid] = fn
 
     def _unsubscribe(self, sub: Subscription) -> None:
         with self._subs_lock:

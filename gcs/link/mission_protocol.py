@@ -15,10 +15,12 @@ what happened and what it now holds.
 
 from __future__ import annotations
 
+import contextlib
+import threading
 import time
 from typing import Sequence
 
-from ..errors import MissionFormatError, UploadError
+from ..errors import GcsError, MissionFormatError, UploadError
 from ..mission.items import MissionItem, command_name
 from .connection import Link, VehicleInfo, m
 from .download import download_mission
@@ -31,6 +33,15 @@ def _check_items(items: Sequence[MissionItem], mission_type: int, sysid: int) ->
             raise MissionFormatError(f"sysid {sysid}: item {i} has seq {it.seq} and mission_type {it.mission_type}; "
                               f"a {TYPE_NAMES.get(mission_type, mission_type)} upload needs seq 0..{len(items) - 1} "
                               f"and mission_type {mission_type} (build it with Mission.assemble)")
+
+
+@contextlib.contextmanager
+def _responding(link: Link, sysid: int, fn):
+    link.respond(sysid, fn)
+    try:
+        yield
+    finally:
+        link.respond(sysid, None)
 
 
 class _Upload:
@@ -57,6 +68,12 @@ class _Upload:
         self.sent: set[int] = set()
         self.invalid = 0           # INVALID_SEQUENCE answers since the last progress
         self.n_texts = len(link.texts[self.sysid])
+        # every item encoded before the transfer: a request is answered with no per-item work but the pack
+        self.msgs = [m.MAVLink_mission_item_int_message(
+            self.sysid, self.compid, seq, it.frame, it.command, it.current, it.autocontinue, it.param1,
+            it.param2, it.param3, it.param4, it.x, it.y, it.z, self.type) for seq, it in enumerate(self.items)]
+        self.lock = threading.Lock()     # the reader thread answers requests while run() keeps the books
+        self.response_s: list[float] = []
 
     # -------------------------------------------------------------- sending
     def _send_count(self) -> None:
@@ -73,12 +90,24 @@ class _Upload:
             self.rto.sample(now - self.first_sent[seq - 1])
 
     def _send_item(self, seq: int) -> None:
-        self.sent.add(seq)
-        self._note(seq)
-        it = self.items[seq]
-        self.link.send(m.MAVLink_mission_item_int_message(
-            self.sysid, self.compid, seq, it.frame, it.command, it.current, it.autocontinue, it.param1,
-            it.param2, it.param3, it.param4, it.x, it.y, it.z, self.type))
+        with self.lock:
+            self.sent.add(seq)
+            self._note(seq)
+            self.link.send(self.msgs[seq])
+
+    def _answer(self, msg) -> None:
+        """On the link's reader thread: answer a request of this transfer the moment it is parsed.
+
+        run() still sees the request (its subscription) and keeps the books, but sends nothing more."""
+        if (msg.get_type() in _REQUESTS and getattr(msg, "mission_type", MISSION) == self.type
+                and 0 <= msg.seq < self.n):
+            t_read = self.link.t_read
+            try:
+                self._send_item(msg.seq)
+            except GcsError:
+                return           # the link is gone: run() finds out and says so
+            msg.gcs_answered = t_read
+            self.response_s.append(time.monotonic() - t_read)
 
     def _resend_span(self) -> range:
         """Items to send on a timeout: the last one asked for and, to ArduPilot, those after it sent unasked.
@@ -149,7 +178,7 @@ class _Upload:
         types = _REQUESTS + ("MISSION_ACK",)
         t0 = time.monotonic()
         stalls, boot_retry = 0, False
-        with self.link.subscribe(self.sysid, types) as sub:
+        with self.link.subscribe(self.sysid, types) as sub, _responding(self.link, self.sysid, self._answer):
             self._send_count()
             deadline = time.monotonic() + self.rto.value
             while True:
@@ -179,6 +208,9 @@ class _Upload:
                     continue
                 if msg.get_type() in _REQUESTS:
                     seq = msg.seq
+                    answered = getattr(msg, "gcs_answered", None)
+                    if answered is not None:
+                        now = answered       # the round trip ends when the request was read
                     if seq >= self.n:
                         raise self._fail(f"the vehicle asked for item {seq} of a {self.n}-item {self.what} — "
                                          f"{self._holds()} — upload again")
@@ -188,7 +220,8 @@ class _Upload:
                         self.rto.reset()
                         if self.progress:
                             self.progress(seq, self.n)
-                    self._send_item(seq)
+                    if answered is None:
+                        self._send_item(seq)
                     self.last_req = self.cursor = seq
                     self.resent_last = False
                     deadline = now + self.rto.value
@@ -204,7 +237,7 @@ class _Upload:
                     if self.progress:
                         self.progress(self.n, self.n)
                     return UploadResult(self.sysid, self.type, self.n, time.monotonic() - t0, self.resends,
-                                        self.info.autopilot_name)
+                                        self.info.autopilot_name, response_s=tuple(self.response_s))
                 if result == m.MAV_MISSION_INVALID_SEQUENCE:
                     self.invalid += 1      # ArduPilot's answer to an item it already holds: harmless
                     continue

@@ -36,6 +36,8 @@ class UploadResult:
     resends: int
     autopilot: str
     warnings: tuple[str, ...] = ()
+    #: per answered request: seconds from the link reading the request to our item being written
+    response_s: tuple[float, ...] = ()
 
 
 class VehicleBusy(UploadError):
