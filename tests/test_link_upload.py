@@ -76,7 +76,9 @@ def test_interrupted_upload_leaves_a_partial_mission_that_verify_names():
         with connect(f.urls[0], config=CFG) as link2:
             back = download_mission(link2, 3)
     rep = verify_mission(mission.items, back, "ardupilot")
-    with pytest.raises(VerifyError, match="sysid 3: partial mission, 37 of 120 items — upload again"):
+    held = len(back)        # the reader thread answers requests itself: a few more may go out before the cut
+    assert 37 <= held < 120
+    with pytest.raises(VerifyError, match=f"sysid 3: partial mission, {held} of 120 items — upload again"):
         rep.raise_for(3)
 
 
