@@ -29,7 +29,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point
 
-from .boundary import check_inside, flight_boundary, launch_reach_m, launch_zone, outside_share
+from .boundary import boundary_notes, check_inside, plan_limits
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
 from .errors import ConfigError, EnduranceError, PlanningError, SafetyError, UnreachableError
@@ -37,7 +37,6 @@ from .fence import Fence, build_fence, check_fence, exclusion_rings, with_fence
 from .footprint import HoverFormation, hover_reach_m, station_fractions
 from .grid import Grid, build_grid
 from .launch import launch_tolerance_m
-from .mission.build import build_mission
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
 from .hover import coverage_model, hover_of
@@ -45,6 +44,7 @@ from .radio import a2a_range_m
 from .route import Route, plan_route
 from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
+from .terrain import grounded, spot_ground_m, uav_mission
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, hover_tracks, launch_spots, swarm_paths)
 from .trajectory.search import cube_graph, distances_from, pairwise_costs
@@ -52,6 +52,7 @@ from .trajectory.smooth import segment_is_clear
 
 Progress = Callable[[str, int, int], None]
 _SPLIT_ATTEMPTS = 4     # re-splits with a tighter budget when a flown sortie runs over its model
+_SINGLE_TRY = 1.15      # the one-flight plan is tried when its modelled time is within this of the endurance
 
 
 @dataclass(frozen=True)
@@ -151,13 +152,14 @@ def planning_site(site: Site, formation: Formation, cell_m: float) -> Site:
     obstacles = tuple(dataclasses.replace(o, footprint=grow(o.footprint), height_m=o.height_m + depth)
                       for o in site.obstacles)
     nofly = tuple(dataclasses.replace(z, footprint=grow(z.footprint)) for z in site.nofly)
-    return dataclasses.replace(site, obstacles=obstacles, nofly=nofly)
+    return dataclasses.replace(site, obstacles=obstacles, nofly=nofly, terrain_grow_m=max(grow_m, 0.0),
+                               terrain_raise_m=depth)
 
 
 def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
                    single_alt_m: float | None = None) -> Grid:
     lo, hi = head_alt_range_m(formation, cfg.grid)
-    if single_alt_m is not None:
+    if single_alt_m is not None and site.terrain is None:
         lo = hi = single_alt_m
     gcfg = dataclasses.replace(cfg.grid, alt_min_m=lo, alt_max_m=hi)
     zone, fence = limits
@@ -166,15 +168,17 @@ def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
     # a cube diagonal, as for the obstacles (planning_site): the tail's cells are not the head's
     shrink = r + (cfg.grid.cell_m * math.sqrt(2.0) / 2.0 if r > 0 else 0.0)
     inside = None if fence is None else (shapely.buffer(fence, -shrink, quad_segs=16) if r > 0 else fence)
-    return build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
+    grid = build_grid(planning_site(site, formation, cfg.grid.cell_m), gcfg, extra_margin_m=r,
                       cover=zone, inside=inside)
+    if single_alt_m is not None and site.terrain is not None:   # one level above home: close the others
+        blocked = grid.blocked.copy()
+        blocked[:, :, np.arange(grid.shape[2]) != grid.layer_of(single_alt_m)] = True
+        blocked.setflags(write=False)
+        grid = dataclasses.replace(grid, blocked=blocked)
+    return grid
 
 
-def _limits(site: Site, cfg: PlanConfig, formation: Formation):
-    """(launch zone, flight boundary or None), local metres (gcs/boundary.py)."""
-    reach = launch_reach_m(formation, cfg.swarm) + formation_radius_m(formation) + cfg.grid.cell_m * math.sqrt(2)
-    zone = launch_zone(site.area, reach)
-    return zone, flight_boundary(site.area, cfg.site.boundary, zone)
+
 
 
 def _reachable(grid: Grid, home: tuple[int, int, int]) -> Grid:
@@ -284,6 +288,7 @@ class _LevelSafetyError(SafetyError):
     """Launch row, C3 at launch or separation refused; ``changes_level``: a head track changed level."""
 
     changes_level = False
+    deployment = None        # the HPs it happened with (reused on one level when they all fit there)
 
 
 def _overhead_s(formation: Formation, cfg: PlanConfig, planning: Grid, home, template: MissionTemplate) -> float:
@@ -309,51 +314,98 @@ def _leg_estimates_m(steps: np.ndarray, nodes: np.ndarray, cell_m: float) -> np.
         return np.where(manhattan > 0, straight * steps / manhattan, 0.0)
 
 
-def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, home, hover, hover_alt, tick):
-    """HPs on ``planning`` against the served footprint, then one sortie, or the sortie split when one
-    flight exceeds the endurance."""
-    reach = _reachable(planning, home)
-    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
-    dep = select_hps(site.users, reach, model, hover_alt, cfg.deploy, cfg.seed)
+def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, home, hover, hover_alt, progress,
+                    dep=None):
+    """HPs on ``planning`` against the served footprint (unless given), then one sortie, or the sortie
+    split when one flight exceeds the endurance."""
+    tick = (lambda d, t: progress("route", d, t)) if progress else None
+    if dep is None:
+        reach = _reachable(planning, home)
+        model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
+        dep = select_hps(site.users, reach, model, hover_alt, cfg.deploy, cfg.seed, progress=progress)
     nodes = np.vstack([np.asarray(home, dtype=np.int64).reshape(1, 3), dep.cells])
     labels = ("home",) + tuple(f"HP {i}" for i in range(1, dep.n_hps + 1))
     graph = cube_graph(planning, 6)
+    steps = None
+
+    planned: dict[tuple[int, ...], Route] = {}      # a re-split keeps the sorties it did not change
+
+    def route_of(g):
+        key = tuple(sorted(g))
+        if key not in planned:
+            sub = None if steps is None else steps[np.ix_([0, *key], [0, *key])]
+            planned[key] = plan_route(planning, home, dep.cells[[v - 1 for v in key]], cfg.trajectory, cfg.seed,
+                                      progress=tick, labels=("home",) + tuple(labels[v] for v in key), graph=graph,
+                                      cost=sub)
+        return key, planned[key]
 
     def fly(groups):
-        routes = []
-        for g in groups:
-            idx = [v - 1 for v in g]
-            routes.append(plan_route(planning, home, dep.cells[idx], cfg.trajectory, cfg.seed, progress=tick,
-                                     labels=("home",) + tuple(labels[v] for v in g), graph=graph))
-        return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep)
-
-    try:
-        return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
-    except EnduranceError:
-        if template.usable_endurance_s is None or dep.n_hps < 2:
+        groups, routes = zip(*(route_of(g) for g in groups))
+        try:
+            return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep)
+        except _LevelSafetyError as exc:
+            exc.deployment = dep
             raise
-    cost_m = _leg_estimates_m(pairwise_costs(graph, nodes, labels=list(labels)), nodes, planning.cell_m)
+
+    usable = template.usable_endurance_s
+    if usable is None or dep.n_hps < 2:
+        return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
+    steps = pairwise_costs(graph, nodes, labels=list(labels))
+    cost_m = _leg_estimates_m(steps, nodes, planning.cell_m)
     # each HP also costs every tail its move out to the station and back (gcs/footprint.py)
     moves = 2.0 * float(np.max(np.linalg.norm(hover.station_m - hover.cruise_m, axis=1)))
     model = SortieModel(template.cruise_speed_m_s, template.dwell_s + moves / template.cruise_speed_m_s,
-                        _overhead_s(formation, cfg, planning, home, template), template.usable_endurance_s)
+                        _overhead_s(formation, cfg, planning, home, template), usable)
+    whole = split_sorties(cost_m, dataclasses.replace(model, budget_s=np.inf), labels=list(labels))
+    if whole.total_s <= _SINGLE_TRY * usable:      # one flight may fit: plan it before any split
+        try:
+            return dep, None, fly([tuple(range(1, dep.n_hps + 1))])
+        except EnduranceError:
+            pass
     for _attempt in range(_SPLIT_ATTEMPTS):
         split = split_sorties(cost_m, model, labels=list(labels))
         try:
             return dep, split, fly(split.groups)
         except EnduranceError as exc:
             last = exc
-            # the flown sortie ran longer than modelled (a learnt leg longer than the exact one): tighten
-            model = dataclasses.replace(model, budget_s=model.budget_s - max(exc.excess_s, 1.0))
+            # the flown sortie ran longer than modelled: scale the budget by how much, and retry
+            k = exc.sortie if exc.sortie is not None else int(np.argmax(split.times_s))
+            flown = usable + exc.excess_s
+            budget = min(model.budget_s - 1.0, usable * split.times_s[k] / flown)
+            model = dataclasses.replace(model, budget_s=budget)
     raise last
+
+
+def _same_hps_one_level(dep: Deployment, cfg, world, planning: Grid, home, k0: int, hover, hover_alt) -> Deployment | None:
+    """``dep`` moved onto the one-level grid when every HP hovers on layer ``k0``, stays reachable there
+    and keeps the same service stations (so the same served GUs)."""
+    cells = np.asarray(dep.cells)
+    if not np.all(cells[:, 2] == k0):
+        return None
+    flat = cells.copy()
+    flat[:, 2] = 0
+    reach = _reachable(planning, home)
+    if not np.all(reach.free[flat[:, 0], flat[:, 1], 0]):
+        return None
+    e, n, u = planning.centre(flat[:, 0], flat[:, 1], flat[:, 2])
+    if not np.allclose(np.column_stack([e, n, u]), dep.hps_m, atol=1e-6):
+        return None
+    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
+    if dep.offsets_m is None or not np.allclose(model.offsets(dep.hps_m, flat), dep.offsets_m, equal_nan=True):
+        return None
+    flat.setflags(write=False)
+    return dataclasses.replace(dep, cells=flat, model=model)
 
 
 def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot: str = "ardupilot",
               progress: Progress | None = None) -> SwarmPlan:
     """Plan the swarm's missions for ``site`` (the whole pipeline, pure)."""
+    if cfg.site.alt_frame == "terrain" and site.terrain is None:
+        raise ConfigError("site.alt_frame (--alt-frame) = 'terrain' needs a DEM (--dem FILE.tif): the altitudes "
+                          "above the ground below each waypoint come from it")
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
     hover = hover_of(cfg, formation)
-    limits = _limits(site, cfg, formation)
+    limits = plan_limits(site, cfg, formation)
     # the head may fly anywhere on its grid (bbox + R), a tail its hover reach farther out
     world = build_grid(site, cfg.grid, extra_margin_m=formation_radius_m(formation) + hover_reach_m(hover)
                        + cfg.grid.cell_m, cover=limits[0], inside=limits[1])
@@ -362,30 +414,42 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
     hover_alt = float(planning.z_m[k0])
     coverage_model(cfg, hover, hover_alt)          # refuse a --radius beyond the link model first
     home = _home_cell(planning, k0)
-    tick = (lambda d, t: progress("route", d, t)) if progress else None
     try:
         dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, hover, hover_alt, tick)
+                                                       home, hover, hover_alt, progress)
     except _LevelSafetyError as exc:
         if not exc.changes_level:
             raise SafetyError(str(exc)) from None
         # a head track that changes level can bring two stacked paths together: fly one level
-        planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
-        home = _home_cell(planning, 0)
-        dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning,
-                                                       home, hover, hover_alt, tick)
-    notes = _boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
+        first = exc.deployment
+        if site.terrain is None:
+            planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
+            home = _home_cell(planning, 0)
+            same = (_same_hps_one_level(first, cfg, world, planning, home, k0, hover, hover_alt)
+                    if first is not None else None)
+            dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world,
+                                                           planning, home, hover, hover_alt, progress, dep=same)
+        else:   # over terrain: the lowest level, from the hover layer up, over which the plan succeeds
+            levels = [float(z) for z in planning.z_m if z >= hover_alt]
+            for n, level in enumerate(levels):
+                try:
+                    planning = _planning_grid(site, cfg, formation, limits, single_alt_m=level)
+                    home = _home_cell(planning, planning.layer_of(level))
+                    dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation,
+                                                                   world, planning, home, hover, level, progress)
+                    hover_alt = level
+                    break
+                except (PlanningError, _LevelSafetyError) as exc2:
+                    if n == len(levels) - 1:
+                        kind = SafetyError if isinstance(exc2, SafetyError) else type(exc2)
+                        raise kind(f"over the terrain no single cruise level from {levels[0]:g} to "
+                                   f"{levels[-1]:g} m above home works; at {level:g} m: {exc2}") from None
+    notes = boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, dep.radius_m, hover_alt,
                      spots, sorties, split, limits[1], notes, hover)
 
 
-def _boundary_notes(site: Site, paths, fence) -> tuple[str, ...]:
-    """With no flight boundary, a warning when more than 1 % of the flights lies outside the area."""
-    share = outside_share(paths, site.area)
-    if fence is not None or share <= 0.01:
-        return ()
-    return (f"{100 * share:.0f} % of the flown distance lies outside the area (--boundary none); "
-            "--boundary area keeps every UAV inside it",)
+
 
 
 def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep):
@@ -407,7 +471,7 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
         spots = _launch_row(cfg, formation, whole, accept, tracks)
     except SafetyError as exc:
         raise _LevelSafetyError(str(exc)) from None
-    fence = _limits(site, cfg, formation)[1]
+    fence = plan_limits(site, cfg, formation)[1]
     sorties = []
     exclusions = exclusion_rings(site)
     for k, (group, route, (tracks, loiter)) in enumerate(zip(groups, routes, flown)):
@@ -415,13 +479,13 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
         track = route.polyline_m
         try:
             _check_a2a_at_launch(formation, spots, track)
-            paths = swarm_paths(track, formation, spots, tracks=tracks)
+            paths = grounded(swarm_paths(track, formation, spots, tracks=tracks), spot_ground_m(site, spots))
             sep = check_separation(paths, formation)
         except SafetyError as exc:
             raise _LevelSafetyError(where + str(exc)) from None
         try:
             rtl, rtl_note = False, ""
-            if template.return_mode == "rtl":
+            if template.return_mode == "rtl" and site.terrain is None:
                 rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, tracks, loiter, spots, _band(cfg))
                 if rtl:
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
@@ -432,14 +496,15 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
                            for u, p in enumerate(paths))
             for u, (p, geofence) in enumerate(zip(paths, fences)):
                 check_fence(p, geofence, formation.name(u))
-            missions = tuple(with_fence(build_mission(site.frame, spots[u], t, loiter, template, autopilot,
-                                                      uav=formation.name(u), rtl=rtl,
-                                                      rtl_from=max(loiter) + 1 if loiter else None),
+            missions = tuple(with_fence(uav_mission(site, cfg, spots[u], g, t, loiter, template, autopilot,
+                                                    formation.name(u), rtl, rtl_from=max(loiter) + 1 if loiter else None),
                                         fences[u], site.frame)
-                             for u, t in enumerate(tracks))
+                             for u, (t, g) in enumerate(zip(tracks, spot_ground_m(site, spots))))
             tolerance = launch_tolerance_m(site, formation, paths, cfg.grid.clearance_m, cfg.fence.margin_m)
         except EnduranceError as exc:
-            raise EnduranceError(where + str(exc), exc.excess_s) from None
+            err = EnduranceError(where + str(exc), exc.excess_s)
+            err.sortie = k
+            raise err from None
         except SafetyError as exc:
             raise SafetyError(where + str(exc)) from None
         sorties.append(Sortie(hps[k], route, tuple(paths), sep, missions, rtl_note, tuple(tracks), tuple(loiter),
@@ -448,8 +513,7 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
 
 
 def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tracks,
-                hp_vertex, spots: np.ndarray, band: tuple[float, float] | None = None
-                ) -> tuple[bool, str, list[np.ndarray]]:
+                hp_vertex, spots: np.ndarray, band: tuple[float, float] | None = None) -> tuple[bool, str, list[np.ndarray]]:
     """Whether every UAV may end with RTL: a straight line home at its own level, clear of everything.
 
     ArduCopter's RTL returns at the current altitude when it is above RTL_ALT, so each UAV keeps

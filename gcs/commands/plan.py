@@ -25,6 +25,11 @@ FLAGS = PLAN_FLAGS + (
                                             "obstacles and no-fly zones; a warning gives the share flown outside "
                                             "the area), area, or M = the area grown by M metres; the launch zone "
                                             "around home is always allowed"),
+    ("--dem", "site", "dem", str, "ground elevation GeoTIFF, metres above mean sea level, any CRS: the band and "
+                                  "the clearance are then above the ground (default: flat ground at home's level)"),
+    ("--alt-frame", "site", "alt_frame", str, "relative (default: each UAV's altitudes above its own launch spot, "
+                                              "MAV_FRAME_GLOBAL_RELATIVE_ALT) or terrain "
+                                              "(MAV_FRAME_GLOBAL_TERRAIN_ALT, needs --dem)"),
 )
 
 
@@ -74,6 +79,8 @@ def summary(plan, files: list[str], out: str, seconds: float) -> dict:
         "separation_m": round(plan.separation_m, 2) if plan.formation.size > 1 else None, "files": files, "seconds": round(seconds, 2),
         "launch": launch_spots(plan), "warnings": list(plan.site.warnings) + list(plan.notes),
     }
+    if getattr(dep, "search", None) is not None:
+        out_d["hp_search"] = dep.search.as_dict(timing=True)
     if len(plan.sorties) > 1:
         out_d["sorties"] = {"count": len(plan.sorties), "method": plan.split.method,
                             "flight_time_s": [round(x, 1) for x in times],
@@ -152,6 +159,10 @@ def _plan_into(args, cfg, folder):
     bar.message("reading the site")
     site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed,
                      repair=not args.strict)
+    if cfg.site.dem is not None:
+        from ..terrain import attach_terrain, load_terrain
+        bar.message("reading the DEM")
+        site = attach_terrain(site, load_terrain(cfg.site.dem, site.frame))
     try:
         site_bytes = Path(args.area).read_bytes()
     except OSError as exc:
@@ -160,8 +171,15 @@ def _plan_into(args, cfg, folder):
         for w in site.warnings:
             print(f"warning: {w}", file=sys.stderr)
     bar.message("planning: grids, hovering points")
-    plan = make_plan(site, cfg, template, args.autopilot,
-                     progress=lambda what, done, total: bar.update(done, total, label=what))
+    def show(what: str, done: int, total: int) -> None:
+        bar.unit = "legs" if what == "route" else "steps"
+        bar.update(done, total, label=what)
+
+    plan = make_plan(site, cfg, template, args.autopilot, progress=show)
+    search = getattr(plan.deployment, "search", None)
+    if search is not None and search.note and not args.quiet and not args.json:
+        bar.close()
+        print(f"warning: {search.note}", file=sys.stderr)
     bar.message("writing")
     files = write_plan_files(plan, folder, site_bytes)
     bar.close()
