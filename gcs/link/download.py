@@ -54,6 +54,8 @@ def _download(link: Link, sysid: int, mission_type: int, progress: Progress | No
                 if msg.get_type() == "MISSION_COUNT":
                     count = msg.count
                     rto.sample(time.monotonic() - t_sent)
+                elif msg.get_type() == "MISSION_ACK" and msg.type == m.MAV_MISSION_INVALID_SEQUENCE:
+                    continue    # ArduPilot's answer to a stray (duplicated) item of the upload, not to our list
                 elif msg.get_type() == "MISSION_ACK" and msg.type != m.MAV_MISSION_ACCEPTED:
                     if msg.type == m.MAV_MISSION_DENIED:
                         raise VehicleBusy(f"sysid {sysid}: the vehicle DENIED listing its {what}: it is receiving "
