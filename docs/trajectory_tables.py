@@ -6,10 +6,10 @@
 A block is the text between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``; NAME
 picks a renderer below, which reads only its source file under ``bench/results/``:
 
-  qlearning-methods, qlearning-ablation   ``python bench/bench_qlearning.py --ablation --json bench/results/qlearning.json``
+  qlearning-methods                       ``python bench/bench_qlearning.py > bench/results/qlearning.txt`` (its printed output)
   fig4                                    ``gcs experiment convergence --out bench/results/fig4`` (convergence.csv)
   fig5                                    ``gcs experiment trajectory --out bench/results/fig5`` (trajectory.csv)
-  route-bound                             ``python bench/bench_route_bound.py --json bench/results/route_bound.json``
+  route-bound                             ``python bench/bench_route_bound.py > bench/results/route_bound.txt`` (its printed output)
   sweep-speedup                           ``python bench/bench_experiments.py --json bench/results/sweep.json``
 """
 
@@ -37,45 +37,55 @@ def _csv(name: str) -> list[dict]:
         return list(csv.DictReader(f))
 
 
-def _frac(d: dict, what: str) -> str:
-    return f"{d[what + '_optimal']}/{d[what]}"
 
 
-def _first(d: dict) -> str:
-    if d["first_optimal_median"] is None:
+
+
+_LINE = re.compile(r"^\s+(\S+)\s+legs optimal\s+(\d+)/(\d+)\s+tours optimal\s+(\d+)/(\d+)\s+updates\s+([\d.]+) M/s"
+                   r"\s+first optimal episode: (.*)$")
+
+
+def _bench_text(name: str) -> dict:
+    """{instance set: {method: figures}} parsed from the printed output of bench/bench_qlearning.py."""
+    out: dict = {}
+    inst = None
+    for line in (RESULTS / name).read_text().splitlines():
+        m = re.match(r"^(\w+) instances, (\d+) episodes, (\d+) seeds:", line)
+        if m:
+            inst = m.group(1)
+            out[inst] = {}
+            continue
+        m = _LINE.match(line)
+        if m and inst:
+            dist = dict(kv.split(":") for kv in m.group(7).split())
+            out[inst][m.group(1)] = {"legs_optimal": int(m.group(2)), "legs": int(m.group(3)),
+                                     "tours_optimal": int(m.group(4)), "tours": int(m.group(5)),
+                                     "ups": float(m.group(6)), "first": dist}
+    return out
+
+
+def _first_of(d: dict) -> str:
+    eps = [int(k) for k, v in d["first"].items() if k != "never" for _ in range(int(v))]
+    if not eps:
         return "–"
-    never = d["first_optimal_episode"].get("never", 0)
-    return f"{d['first_optimal_median']:g} / {d['first_optimal_max']}" + (f" ({never} never)" if never else "")
+    never = int(d["first"].get("never", 0))
+    return f"{median(eps):g} / {max(eps)}" + (f" ({never} never)" if never else "")
 
 
 def qlearning_methods() -> str:
-    r = _json("qlearning.json")
-    rows = ["| method | Fig. 4 legs optimal | Fig. 4 tours optimal | Fig. 5 legs optimal | Fig. 5 tours optimal "
-            "| trap legs / tours optimal | first optimal episode, median / max (Fig. 4) | Q-updates/s (Fig. 4) |",
-            "|---|---|---|---|---|---|---|---|"]
-    for m, f4 in r["methods"]["fig4"].items():
-        f5, tr = r["methods"]["fig5"][m], r["methods"]["trap"][m]
-        ups = f"{f4['updates_per_s'] / 1e6:.2f} M" if f4["updates_per_s"] else "–"
-        rows.append(f"| `{m}` | {_frac(f4, 'legs')} | {_frac(f4, 'tours')} | {_frac(f5, 'legs')} | "
-                    f"{_frac(f5, 'tours')} | {_frac(tr, 'legs')} · {_frac(tr, 'tours')} | {_first(f4)} | {ups} |")
-    f4 = r["methods"]["fig4"]["qlutp*"]["first_optimal_episode"]
-    dist = ", ".join(f"{k}: {v}" for k, v in f4.items())
-    big = r["large"]
-    return "\n".join(rows) + f"\n\nQLUTP\\*'s first optimal episode on the {r['methods']['fig4']['qlutp*']['legs']} " \
-        f"Fig. 4 legs (episode: legs): {dist}. On a 6 km × 6 km site at Δl = 20 m " \
-        f"({' × '.join(map(str, big['shape']))} cubes, 12 HPs) QLUTP\\* trains all {big['legs']} legs in " \
-        f"{big['seconds']:.2f} s, {big['legs_optimal']}/{big['legs']} optimal (longest {big['longest_leg']} steps), " \
-        f"{big['peak_mib']:.1f} MiB peak traced."
-
-
-def qlearning_ablation() -> str:
-    r = _json("qlearning.json")["ablation"]
-    rows = ["| QLUTP\\* with … | Fig. 4 legs · tours optimal | Fig. 5 legs · tours optimal | trap legs · tours |",
-            "|---|---|---|---|"]
-    for name, d in r.items():
-        rows.append(f"| {name} | " + " | ".join(f"{_frac(d[i], 'legs')} · {_frac(d[i], 'tours')}"
-                                               for i in ("fig4", "fig5", "trap")) + " |")
-    return "\n".join(rows)
+    r = _bench_text("qlearning.txt")
+    rows = ["| method | Fig. 4 legs · tours optimal | Fig. 5 legs · tours optimal | trap legs · tours optimal "
+            "| first optimal episode, median / max (Fig. 4 · Fig. 5 · trap) | Q-updates/s (Fig. 4) |",
+            "|---|---|---|---|---|---|"]
+    for m, f4 in r["fig4"].items():
+        sets = [r[i][m] for i in ("fig4", "fig5", "trap")]
+        cells = [f"{d['legs_optimal']}/{d['legs']} · {d['tours_optimal']}/{d['tours']}" for d in sets]
+        rows.append(f"| `{m}` | {' | '.join(cells)} | {' · '.join(_first_of(d) for d in sets)} | "
+                    f"{f4['ups']:.2f} M |")
+    f4 = r["fig4"]["qlutp*"]
+    dist = ", ".join(f"{k}: {v}" for k, v in f4["first"].items())
+    return "\n".join(rows) + f"\n\nQLUTP\\*'s first optimal episode on the {f4['legs']} Fig. 4 legs " \
+        f"(episode: legs): {dist}."
 
 
 def fig4() -> str:
@@ -121,13 +131,23 @@ def fig5() -> str:
 
 
 def route_bound() -> str:
-    r = _json("route_bound.json")
+    """From the printed output of bench/bench_route_bound.py: one line per planned site."""
+    sites = []
+    for line in (RESULTS / "route_bound.txt").read_text().splitlines():
+        m = re.match(r"^\{'site': '([^']*)', 'planned': True, 'ratio': (?:np\.float64\()?([\d.]+)\)?, "
+                     r"'flown': '(\w+)'", line)
+        if m:
+            sites.append((m.group(1), float(m.group(2)), m.group(3)))
+    groups = {"examples (paper, Kawasaki)": [s for s in sites if not s[0].startswith("seed")],
+              "random paper scenarios": [s for s in sites if s[0].startswith("seed")]}
     out = ["| sites | count | flown ÷ bound, worst | median | best | within 2 % | flown on the exact geometry |",
            "|---|---|---|---|---|---|---|"]
-    for name, d in r["groups"].items():
-        out.append(f"| {name} | {d['count']} | {d['worst']:.4f} | {d['median']:.4f} | {d['best']:.4f} | "
-                   f"{d['within_2pct']}/{d['count']} | {d['flown_exact']}/{d['count']} |")
-    return "\n".join(out)
+    for name, rs in groups.items():
+        r = [x[1] for x in rs]
+        out.append(f"| {name} | {len(r)} | {max(r):.4f} | {median(r):.4f} | {min(r):.4f} | "
+                   f"{sum(x <= 1.02 for x in r)}/{len(r)} | {sum(x[2] == 'exact' for x in rs)}/{len(r)} |")
+    ex = ", ".join(f"{n} {v:.4f}" for n, v, _ in groups["examples (paper, Kawasaki)"])
+    return "\n".join(out) + f"\n\nExamples: {ex}."
 
 
 def sweep_speedup() -> str:
@@ -139,7 +159,7 @@ def sweep_speedup() -> str:
     return "\n".join(out)
 
 
-RENDERERS = {"qlearning-methods": qlearning_methods, "qlearning-ablation": qlearning_ablation, "fig4": fig4,
+RENDERERS = {"qlearning-methods": qlearning_methods, "fig4": fig4,
              "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup}
 _BLOCK = re.compile(r"(<!-- generated:([\w-]+) -->\n)(.*?)(<!-- /generated:\2 -->)", re.S)
 

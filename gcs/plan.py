@@ -39,13 +39,14 @@ from .mission.items import Mission
 from .mission.templates import MissionTemplate
 from .hover import coverage_model, hover_of
 from .radio import a2a_range_m
-from .route import Route, plan_route
+from .route import Route, exact_flight, plan_route
 from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
 from .terrain import grounded, spot_ground_m, uav_mission
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, hover_tracks, launch_spots, swarm_paths)
 from .trajectory.search import cube_graph, distances_from, pairwise_costs
+from .trajectory.flown import ExactClearance
 from .trajectory.smooth import segment_is_clear
 
 Progress = Callable[[str, int, int], None]
@@ -194,6 +195,7 @@ def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m:
     named = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
             [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
     tree = shapely.STRtree([g for g, _ in named]) if named else None
+    exact = ExactClearance(site, world, clearance_m)
 
     def accept(spots: np.ndarray) -> str | None:
         pts = shapely.points(np.asarray(spots, dtype=float))
@@ -204,16 +206,20 @@ def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m:
                         f"of {named[int(hit_g[0])][1]}")
         for u, ((e, n), t) in enumerate(zip(np.asarray(spots, dtype=float), tracks)):
             for p, q, what in (((e, n, t[0, 2]), t[0], "out to its slot"), (t[-1], (e, n, t[-1, 2]), "back")):
-                if not segment_is_clear(world, p, q):
+                if not (segment_is_clear(world, p, q) or exact.segment_is_clear(p, q)):
                     return f"the transit of {formation.name(u)} {what} {_blocker(site, p, q, clearance_m)}"
         return None
     return accept
 
 
 def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearance_m: float) -> None:
-    """Refuse paths that leave the band, cut an obstacle's clearance or a no-fly zone (every segment)."""
+    """Refuse paths that leave the band, cut an obstacle's clearance or a no-fly zone (every segment).
+
+    A segment passes when it is clear on the world grid's cells or, exactly, on the prisms
+    (:class:`gcs.trajectory.flown.ExactClearance`: the routes flown on the exact geometry)."""
     shapes = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
              [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
+    exact = ExactClearance(site, world, clearance_m)
     for u, path in enumerate(paths):
         for p, q in zip(path[:-1], path[1:]):
             if np.allclose(p[:2], q[:2]):          # climb or descent: a vertical column
@@ -223,7 +229,7 @@ def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearan
                         raise SafetyError(f"{formation.name(u)}: the climb/descent column at east {p[0]:.1f}, "
                                           f"north {p[1]:.1f} m is within {clearance_m:g} m of {what}; "
                                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
-            elif not segment_is_clear(world, p, q):
+            elif not (segment_is_clear(world, p, q) or exact.segment_is_clear(p, q)):
                 raise SafetyError(f"{formation.name(u)}: segment ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) → "
                                   f"({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f}) m {_blocker(site, p, q, clearance_m)}")
 
@@ -321,10 +327,16 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
     def fly(groups):
         groups, routes = zip(*(route_of(g) for g in groups))
         try:
-            return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep)
+            flights = _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep)
         except _LevelSafetyError as exc:
             exc.deployment = dep
             raise
+        if len(groups) == 1:    # issue 14: the route flown on the exact geometry, when it checks out
+            better = exact_flight(site, cfg, formation, routes[0], dep.hps_m[[v - 1 for v in groups[0]]],
+                                  lambda r, spots: _fly_sorties_on(site, cfg, template, autopilot, formation,
+                                                                   world, groups, [r], dep, spots=spots))
+            flights = better or flights
+        return flights
 
     usable = template.usable_endurance_s
     if usable is None or dep.n_hps < 2:
@@ -440,16 +452,21 @@ def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, route
         raise
 
 
-def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes, dep):
+def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes, dep, spots=None):
     hps = [tuple(g[v - 1] - 1 for v in r.order[1:]) for g, r in zip(groups, routes)]
     flown = [hover_tracks(r.polyline_m, r.hp_vertex, formation, dep.offsets_m[list(h)]) for r, h in zip(routes, hps)]
     whole = np.vstack([routes[0].polyline_m] + [r.polyline_m[1:] for r in routes[1:]])   # every tour starts and
     tracks = [np.vstack([f[0][u] for f in flown]) for u in range(formation.size)]      # ends at the home cube
     accept = _spot_ok(site, world, formation, tracks, cfg.grid.clearance_m)
-    try:
-        spots = _launch_row(cfg, formation, whole, accept, tracks)
-    except SafetyError as exc:
-        raise _LevelSafetyError(str(exc)) from None
+    if spots is not None:                      # given (the exact-geometry flight): checked all the same
+        why = accept(spots)
+        if why:
+            raise SafetyError(f"launch spots: {why}")
+    else:
+        try:
+            spots = _launch_row(cfg, formation, whole, accept, tracks)
+        except SafetyError as exc:
+            raise _LevelSafetyError(str(exc)) from None
     fence = plan_limits(site, cfg, formation)[1]
     sorties = []
     for k, (group, route, (tracks, loiter)) in enumerate(zip(groups, routes, flown)):

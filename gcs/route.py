@@ -12,6 +12,7 @@ leg is finally smoothed into a few straight, clearance-checked segments.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -71,9 +72,17 @@ class Route:
     hp_vertex: tuple[int, ...]   # index in polyline_m of each HP, in visiting order
     planner: str
     method: str
+    flown: str = "grid"          # "grid": polyline_m is the smoothed grid tour; "exact": the exact-geometry tour
+    grid_order: tuple[int, ...] | None = None   # with flown == "exact": the grid tour's order (legs follow it)
 
     @property
     def length_m(self) -> float:
+        """Length of the flown polyline (m)."""
+        return float(np.linalg.norm(np.diff(self.polyline_m, axis=0), axis=1).sum())
+
+    @property
+    def grid_length_m(self) -> float:
+        """Length of the smoothed grid tour (m), leg by leg."""
         return float(sum(leg.length_m for leg in self.legs))
 
     @property
@@ -134,3 +143,98 @@ def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int
     ends = np.cumsum([len(leg.points_m) - 1 for leg in legs])
     return Route(order, _ro(nodes), tuple(legs), _ro(np.vstack(poly)),
                  tuple(int(e) for e in ends[:-1]), cfg.planner, cfg.method)
+
+
+# ------------------------------------------------------------------ the flown route on the exact geometry (issue 14)
+
+_CUTS_M = (0.0, 60.0, 120.0, 200.0, 300.0)   # how far along the tour the formation's track starts / ends
+_MAX_CUT_TRIES = 60
+_MAX_TRIES = 90
+
+
+def _cut_candidates(tour, spots, z: float, formation, k0: int) -> list:
+    """Candidate flights of one tour from the head's spot: its track cut at every pair of distances."""
+    from .trajectory.flown import cut_tour
+    out = []
+    for a in _CUTS_M:
+        for b in _CUTS_M:
+            cut = cut_tour(tour, spots[0], a, b)
+            if cut is None:
+                continue
+            track, hp_vertex = cut
+            head = np.vstack([[*spots[0], z], track, [*spots[0], z]])
+            head_m = float(np.linalg.norm(np.diff(head[:, :2], axis=0), axis=1).sum())
+            tails_m = sum(float(np.hypot(*(spots[u] - track[0, :2] - formation.offsets_m[u, :2])) +
+                                np.hypot(*(spots[u] - track[-1, :2] - formation.offsets_m[u, :2])))
+                          for u in range(formation.size))
+            out.append((round(head_m / tour.length_m, 4), tails_m, k0 + len(out), tour.order, track, hp_vertex,
+                        spots))
+    return out
+
+
+def _reversed(tour):
+    """The same closed tour flown the other way round."""
+    from .trajectory.flown import FlownTour
+    track = tour.track_m[::-1].copy()
+    track.flags.writeable = False
+    n = len(track) - 1
+    return FlownTour(tour.order[::-1], track, tuple(n - v for v in tour.hp_vertex[::-1]), tour.length_m)
+
+
+def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
+    """Fly ``route``'s HPs on the exact geometry (:mod:`gcs.trajectory.flown`) when the flight checks out.
+
+    For every launch-row bearing (or the configured spots), the exact shortest closed tour from the
+    head's launch spot through the HPs at the HP level; the formation's track is that tour less its
+    first and last few metres (the transits from and to the launch row then run along it).  Candidates
+    are tried shortest head flight first; ``fly(route, spots)`` checks a candidate like every flight
+    (clearance on the true obstacles, separation, A2A at launch, boundary, endurance) and raises
+    PlanningError to refuse it.  Returns ``fly``'s result for the first accepted one, or None.
+    """
+    from .errors import PlanningError
+    from .swarm import formation_radius_m, launch_spots
+    from .trajectory.flown import cruise_zones, flown_tour
+
+    if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
+        return None
+    z = float(route.polyline_m[route.hp_vertex[0], 2])
+    up = formation.offsets_m[:, 2]
+    try:
+        vg = cruise_zones(site, z + float(up.min()), formation_radius_m(formation), cfg.grid.clearance_m)
+    except (ValueError, PlanningError):
+        return None
+    fixed = cfg.swarm.launch_spots_m is not None or cfg.swarm.launch_bearing_deg is not None
+    candidates, bound = [], {}
+    for bearing in ([None] if fixed else range(0, 360, 15)):
+        spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
+        try:
+            tour = flown_tour(vg, spots[0], hps_m, z)
+        except PlanningError:
+            continue
+        bound[bearing] = tour.length_m
+        for way in (tour, _reversed(tour)):
+            candidates += _cut_candidates(way, spots, z, formation, len(candidates))
+    candidates.sort(key=lambda c: c[:3])
+    candidates = candidates[:_MAX_CUT_TRIES]
+    # the grid flight's layout: the track starts and ends at the home cube, the row points away from it
+    start = np.asarray(route.polyline_m[0, :2], dtype=float)
+    try:
+        tour = flown_tour(vg, start, hps_m, z)
+    except PlanningError:
+        tour = None
+    row = []
+    for bearing in ([] if tour is None else [b for b in bound]):
+        spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
+        head_m = tour.length_m + 2 * float(np.hypot(*(spots[0] - start)))
+        track = np.vstack([tour.track_m[:1], tour.track_m[1:]])
+        row.append((round(head_m / bound[bearing], 4), 0.0, len(row), tour.order, track, tour.hp_vertex, spots))
+    row.sort(key=lambda c: c[:3])
+    candidates += row
+    for _head, _tails, _k, order, track, hp_vertex, spots in candidates[:_MAX_TRIES]:
+        flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
+                                    hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)
+        try:
+            return fly(flown, spots)
+        except PlanningError:
+            continue
+    return None

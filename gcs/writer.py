@@ -130,6 +130,7 @@ def manifest(plan) -> dict:
         "route": {"planner": first.route.planner, "method": first.route.method,
                   "length_m": _r(sum(r.length_m for r in routes)), "steps": sum(r.steps for r in routes),
                   "exact_steps": sum(r.exact_steps for r in routes), "legs": [g for r in routes for g in _legs(r)],
+                  "flown": first.route.flown,
                   "separation_m": _r(plan.separation_m) if np.isfinite(plan.separation_m) else None},
         "mission": {"template": plan.template.name, "autopilot": plan.autopilot,
                     "cruise_speed_m_s": plan.template.cruise_speed_m_s, "dwell_s": plan.template.dwell_s,

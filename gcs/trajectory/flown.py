@@ -1,0 +1,130 @@
+"""The flown route on the exact geometry: the grid route's HPs, flown any-angle from the launch spot.
+
+The grid planning (Algorithm 2) decides the HPs and learns every leg on cubes; its route is
+conservative (20 m cubes, footprints grown by R + Δl√2/2, smoothing on cells).  The flown
+route is then improved on the true geometry at the swarm's cruise level z:
+
+* the footprints that stand within the clearance of the *lowest* UAV's level (z + the lowest
+  slot's offset) and every no-fly zone, grown by R + clearance (R = formation radius) so that
+  every UAV, wherever it sits in the formation, keeps the clearance
+  (:func:`gcs.trajectory.anyangle.exact_clearance_zones`);
+* exact shortest planar paths between the head's launch spot and the HPs around them
+  (tangent visibility graph), and the HP order that minimises the closed tour on those
+  distances (Held-Karp, :func:`gcs.trajectory.tour.order_hps`).
+
+:class:`ExactClearance` is the exact clearance test of a segment against the prisms,
+the check of every improved segment (with separation, by ``gcs.plan``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from ..grid import Grid
+from .anyangle import VisibilityGraph, exact_clearance_zones, shortest_paths, visibility_graph
+from .tour import order_hps
+
+
+@dataclass(frozen=True)
+class FlownTour:
+    """A closed tour at one level: launch point → HPs (``order``: deployment indices) → launch point."""
+
+    order: tuple[int, ...]
+    track_m: np.ndarray          # (P, 3) from above the launch point back to it, at altitude z
+    hp_vertex: tuple[int, ...]   # index in track_m of each HP, in visiting order
+    length_m: float
+
+
+def cruise_zones(site, z_low_m: float, grow_m: float, clearance_m: float) -> VisibilityGraph:
+    """Visibility graph around every footprint within the clearance of level ``z_low_m`` and every
+    no-fly zone, grown by ``grow_m`` + ``clearance_m``."""
+    shapes = [o.footprint for o in site.obstacles if o.height_m + clearance_m > z_low_m] + \
+        [z.footprint for z in site.nofly]
+    return visibility_graph(exact_clearance_zones(shapes, grow_m + clearance_m))
+
+
+def flown_tour(vg: VisibilityGraph, launch_m, hps_m, z_m: float) -> FlownTour:
+    """The shortest closed tour from ``launch_m`` (east, north) through ``hps_m`` ((N, 2)) around the zones."""
+    nodes = np.vstack([np.asarray(launch_m, dtype=float).reshape(1, 2), np.asarray(hps_m, dtype=float)[:, :2]])
+    dist, paths = shortest_paths(vg, nodes)
+    tour = order_hps(dist, closed=True)
+    order = [int(v) for v in tour.order]
+    pts, hp_vertex = [nodes[:1]], []
+    for a, b in zip(order, order[1:] + [0]):
+        pts.append(paths[(a, b)][1:])
+        if b != 0:
+            hp_vertex.append(sum(len(p) for p in pts) - 1)
+    xy = np.vstack(pts)
+    track = np.column_stack([xy, np.full(len(xy), float(z_m))])
+    track.flags.writeable = False
+    length = float(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    return FlownTour(tuple(v - 1 for v in order[1:]), track, tuple(hp_vertex), length)
+
+
+class ExactClearance:
+    """Exact clearance test of segments against the site's prisms (footprint × height) and no-fly zones."""
+
+    def __init__(self, site, world: Grid, clearance_m: float):
+        self.shapes = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
+        self.tops = np.array([o.height_m for o in site.obstacles] + [np.inf] * len(site.nofly), dtype=float)
+        self.tree = shapely.STRtree(self.shapes) if self.shapes else None
+        self.world, self.clearance_m = world, float(clearance_m)
+
+    def segment_is_clear(self, p, q) -> bool:
+        """Segment p → q stays in the world grid's band and box and keeps the clearance horizontally
+        from every footprint standing within the clearance of its lowest point and every no-fly zone."""
+        w = self.world
+        p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+        if min(p[2], q[2]) < float(w.z_m[0]) - 1e-6 or max(p[2], q[2]) > float(w.z_m[-1]) + 1e-6:
+            return False
+        x1, y1 = w.x0 + w.shape[0] * w.cell_m, w.y0 + w.shape[1] * w.cell_m
+        if not all(w.x0 <= e <= x1 and w.y0 <= n <= y1 for e, n in (p[:2], q[:2])):
+            return False
+        if self.tree is None:
+            return True
+        line = shapely.LineString([p[:2], q[:2]]) if not np.allclose(p[:2], q[:2]) else shapely.Point(p[:2])
+        near = self.tree.query(line, predicate="dwithin", distance=self.clearance_m)
+        low = min(p[2], q[2])
+        near = [k for k in near if self.tops[k] + self.clearance_m > low]
+        if not near:
+            return True
+        d = shapely.distance(line, np.array([self.shapes[k] for k in near], dtype=object))
+        return bool(np.all(d >= self.clearance_m - 1e-6))
+
+
+def cut_tour(tour: FlownTour, launch_m, start_m: float, end_m: float):
+    """The cruise track of ``tour`` without its first ``start_m`` and last ``end_m`` metres (joined by
+    the transits from and to the launch spot, which then run along the tour's first and last
+    segments): (track, hp_vertex), or None when a cut would pass an HP or a segment's end."""
+    xy = np.asarray(tour.track_m[:, :2])
+    z = float(tour.track_m[0, 2])
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
+    hp_s = s[list(tour.hp_vertex)]
+    a, b = float(start_m), float(s[-1] - end_m)
+    if len(hp_s) and (a > hp_s.min() - 1.0 or b < hp_s.max() + 1.0):
+        return None
+    if a > s[1] + 1e-9 or b < s[-2] - 1e-9:      # the transits run along the tour's first and last segments
+        return None
+
+    def at(d: float) -> np.ndarray:
+        k = int(np.clip(np.searchsorted(s, d, side="right") - 1, 0, len(s) - 2))
+        t = (d - s[k]) / max(s[k + 1] - s[k], 1e-12)
+        return xy[k] + t * (xy[k + 1] - xy[k])
+
+    hps = set(tour.hp_vertex)
+    pts, hp_vertex = [at(a)], []
+    for k in range(len(xy)):
+        if a < s[k] < b:
+            if np.linalg.norm(xy[k] - pts[-1]) > 1e-6:
+                pts.append(xy[k])
+            if k in hps:
+                hp_vertex.append(len(pts) - 1)
+    end = at(b)
+    if np.linalg.norm(end - pts[-1]) > 1e-6:
+        pts.append(end)
+    track = np.column_stack([np.asarray(pts), np.full(len(pts), z)])
+    track.flags.writeable = False
+    return track, tuple(hp_vertex)
