@@ -207,6 +207,12 @@ def train_leg(grid: Grid, start_cell, goal_cell, cfg: TrajectoryConfig, method: 
     path_buf = np.empty(n_free + 1, dtype=np.int64)
     n, reached, collided = learner.rollout(n_free, path_buf)
     path = cell_of(shape, path_buf[:n])
+    if not reached and method == "qlutp*" and episodes and steps[-1] < max_steps:
+        # the greedy policy still explores, but its last flight reached the HP: that flight, less the
+        # moves that bumped (a collision leaves the agent in place), is a free path it flew itself
+        last = np.r_[buf_s[: steps[-1]].astype(np.int64), sg]
+        last = last[np.r_[True, last[1:] != last[:-1]]]
+        path, reached, collided = cell_of(shape, last), True, False
     trace = np.concatenate(traces) if record_steps else None
     return _freeze(LegResult(method, start, goal, path, bool(reached), bool(collided), episodes, steps,
                              int(updates), optimum, trace, learner.experienced()))
