@@ -215,13 +215,14 @@ def nominal_radius_m(hover: HoverFormation, head_alt_m: float) -> float:
     return inscribed_radius_m(st, hover.d_jm - GUARD_M)
 
 
-def station_fractions(world, planning, hover: HoverFormation) -> np.ndarray:
+def station_fractions(world, planning, hover: HoverFormation, band_m: tuple[float, float] | None = None) -> np.ndarray:
     """(nx, ny, nz, U) move fraction flown at every cube of ``planning`` (NaN: even the slot is blocked).
 
     The move of UAV u at the cube is the level segment cruise slot → slot + f·(station − slot);
     the largest f of :data:`FRACTIONS` whose segment passes :func:`segment_is_clear` on ``world``
     is kept.  Exact and vectorised: cube centres are whole cells apart, so one segment's cell
-    pattern on ``world``, shifted, is every cube's.
+    pattern on ``world``, shifted, is every cube's.  ``band_m``: the altitudes allowed (default the
+    world's layer centres; a stacked level may lie above the top one).
     """
     nx, ny, nz = planning.shape
     out = np.full((nx, ny, nz, hover.cruise_m.shape[0]), np.nan)
@@ -233,17 +234,17 @@ def station_fractions(world, planning, hover: HoverFormation) -> np.ndarray:
             for f in reversed(FRACTIONS):          # smallest first: a larger clear move overwrites it
                 a = ref + hover.cruise_m[u]
                 b = ref + hover.offsets(np.full(hover.cruise_m.shape[0], f))[u]
-                ok = _pattern_clear(world, top, planning, a, b)
+                ok = _pattern_clear(world, top, planning, a, b, band_m)
                 out[:, :, k, u] = np.where(ok, f, out[:, :, k, u])
     return out
 
 
-def _pattern_clear(world, top: np.ndarray, planning, a, b) -> np.ndarray:
+def _pattern_clear(world, top: np.ndarray, planning, a, b, band_m=None) -> np.ndarray:
     """(nx, ny) bool of ``planning``: the segment a → b shifted to each cube is clear on ``world``."""
     nx, ny, _ = planning.shape
     if abs(planning.cell_m - world.cell_m) > 1e-9 * world.cell_m:
         raise ConfigError("hover stations: the planning and world grids must share the cube edge")
-    cells = segment_cells(world, a, b)
+    cells = segment_cells(world, a, b, band_m)
     if cells is None:
         return np.zeros((nx, ny), dtype=bool)
     ii, jj, z = cells

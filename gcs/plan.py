@@ -33,20 +33,23 @@ from .boundary import boundary_notes, check_inside, plan_limits
 from .config import PlanConfig
 from .deploy import Deployment, select_hps
 from .errors import ConfigError, EnduranceError, PlanningError, SafetyError, UnreachableError
+from .fence import Fence, build_fence, check_fence, exclusion_rings, with_fence
 from .footprint import HoverFormation, hover_reach_m, station_fractions
 from .grid import Grid, build_grid
+from .launch import launch_tolerance_m
 from .mission.timing import RATES, START_MARGIN_S, synchronise
 from .mission.items import Mission
 from .mission.templates import MissionTemplate
 from .hover import coverage_model, hover_of
 from .radio import a2a_range_m
-from .route import Route, plan_route
+from .route import Route, exact_flight, plan_route
 from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
 from .terrain import grounded, spot_ground_m, uav_mission
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, hover_tracks, launch_spots, swarm_paths)
 from .trajectory.search import cube_graph, distances_from, pairwise_costs
+from .trajectory.flown import ExactClearance
 from .trajectory.smooth import segment_is_clear
 
 Progress = Callable[[str, int, int], None]
@@ -66,6 +69,8 @@ class Sortie:
     return_note: str = ""        # how the way home was chosen when the template asks for RTL
     tracks_m: tuple[np.ndarray, ...] = ()  # every UAV's cruise track with its hover moves (head first)
     loiter_index: tuple[int, ...] = ()     # index in tracks_m of the loiter at each of its HPs
+    fences: tuple[Fence, ...] = ()   # every UAV's geofence and rally point (gcs/fence.py)
+    launch_tolerance_m: float = math.nan   # how far a vehicle may stand off its spot (gcs/launch.py)
 
 
 @dataclass(frozen=True)
@@ -114,6 +119,15 @@ class SwarmPlan:
     @property
     def return_note(self) -> str:
         return self._only("return_note").return_note
+
+    @property
+    def fences(self) -> tuple[Fence, ...]:
+        return self._only("fences").fences
+
+    @property
+    def launch_tolerance_m(self) -> float:
+        """How far a vehicle may stand off its launch spot in every sortie (m, gcs/launch.py)."""
+        return min(s.launch_tolerance_m for s in self.sorties)
 
     @property
     def separation_m(self) -> float:
@@ -189,12 +203,14 @@ def _home_cell(grid: Grid, k: int) -> tuple[int, int, int]:
     return int(free[best, 0]), int(free[best, 1]), int(k)
 
 
-def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m: float) -> Callable[[np.ndarray], str | None]:
+def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m: float,
+             band: tuple[float, float] | None = None) -> Callable[[np.ndarray], str | None]:
     """Launch spots must stand clear of every obstacle (by the clearance) and outside no-fly zones,
     and each UAV's level transit between its spot and its slot must be clear too; returns why not."""
     named = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
             [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
     tree = shapely.STRtree([g for g, _ in named]) if named else None
+    exact = ExactClearance(site, world, clearance_m)
 
     def accept(spots: np.ndarray) -> str | None:
         pts = shapely.points(np.asarray(spots, dtype=float))
@@ -205,16 +221,27 @@ def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m:
                         f"of {named[int(hit_g[0])][1]}")
         for u, ((e, n), t) in enumerate(zip(np.asarray(spots, dtype=float), tracks)):
             for p, q, what in (((e, n, t[0, 2]), t[0], "out to its slot"), (t[-1], (e, n, t[-1, 2]), "back")):
-                if not segment_is_clear(world, p, q):
+                if not (segment_is_clear(world, p, q, band_m=band) or exact.segment_is_clear(p, q)):
                     return f"the transit of {formation.name(u)} {what} {_blocker(site, p, q, clearance_m)}"
         return None
     return accept
 
 
-def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearance_m: float) -> None:
-    """Refuse paths that leave the band, cut an obstacle's clearance or a no-fly zone (every segment)."""
+def _band(cfg: PlanConfig) -> tuple[float, float]:
+    """The altitude band every cruise level keeps (m): the world grid's layer centres may not reach its top
+    (Δl 40 m over 120–180 m gives layers at 120 and 160), while a stacked UAV may cruise up to alt_max."""
+    return cfg.grid.alt_min_m, cfg.grid.alt_max_m
+
+
+def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearance_m: float,
+                   band: tuple[float, float] | None = None) -> None:
+    """Refuse paths that leave the band, cut an obstacle's clearance or a no-fly zone (every segment).
+
+    A segment passes when it is clear on the world grid's cells or, exactly, on the prisms
+    (:class:`gcs.trajectory.flown.ExactClearance`: the routes flown on the exact geometry)."""
     shapes = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
              [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
+    exact = ExactClearance(site, world, clearance_m)
     for u, path in enumerate(paths):
         for p, q in zip(path[:-1], path[1:]):
             if np.allclose(p[:2], q[:2]):          # climb or descent: a vertical column
@@ -224,7 +251,7 @@ def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearan
                         raise SafetyError(f"{formation.name(u)}: the climb/descent column at east {p[0]:.1f}, "
                                           f"north {p[1]:.1f} m is within {clearance_m:g} m of {what}; "
                                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
-            elif not segment_is_clear(world, p, q):
+            elif not (segment_is_clear(world, p, q, band_m=band) or exact.segment_is_clear(p, q)):
                 raise SafetyError(f"{formation.name(u)}: segment ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) → "
                                   f"({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f}) m {_blocker(site, p, q, clearance_m)}")
 
@@ -305,7 +332,7 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
     tick = (lambda d, t: progress("route", d, t)) if progress else None
     if dep is None:
         reach = _reachable(planning, home)
-        model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover))
+        model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
         dep = select_hps(site.users, reach, model, hover_alt, cfg.deploy, cfg.seed, progress=progress)
     nodes = np.vstack([np.asarray(home, dtype=np.int64).reshape(1, 3), dep.cells])
     labels = ("home",) + tuple(f"HP {i}" for i in range(1, dep.n_hps + 1))
@@ -326,10 +353,16 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
     def fly(groups):
         groups, routes = zip(*(route_of(g) for g in groups))
         try:
-            return _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep)
+            flights = _fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes, dep)
         except _LevelSafetyError as exc:
             exc.deployment = dep
             raise
+        if len(groups) == 1:    # issue 14: the route flown on the exact geometry, when it checks out
+            better = exact_flight(site, cfg, formation, routes[0], dep.hps_m[[v - 1 for v in groups[0]]],
+                                  lambda r, spots: _fly_sorties_on(site, cfg, template, autopilot, formation,
+                                                                   world, groups, [r], dep, spots=spots))
+            flights = better or flights
+        return flights
 
     usable = template.usable_endurance_s
     if usable is None or dep.n_hps < 2:
@@ -374,7 +407,7 @@ def _same_hps_one_level(dep: Deployment, cfg, world, planning: Grid, home, k0: i
     e, n, u = planning.centre(flat[:, 0], flat[:, 1], flat[:, 2])
     if not np.allclose(np.column_stack([e, n, u]), dep.hps_m, atol=1e-6):
         return None
-    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover))
+    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
     if dep.offsets_m is None or not np.allclose(model.offsets(dep.hps_m, flat), dep.offsets_m, equal_nan=True):
         return None
     flat.setflags(write=False)
@@ -458,18 +491,24 @@ def _fly_sorties(site, cfg, template, autopilot, formation, world, groups, route
         raise
 
 
-def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes, dep):
+def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes, dep, spots=None):
     hps = [tuple(g[v - 1] - 1 for v in r.order[1:]) for g, r in zip(groups, routes)]
     flown = [hover_tracks(r.polyline_m, r.hp_vertex, formation, dep.offsets_m[list(h)]) for r, h in zip(routes, hps)]
     whole = np.vstack([routes[0].polyline_m] + [r.polyline_m[1:] for r in routes[1:]])   # every tour starts and
     tracks = [np.vstack([f[0][u] for f in flown]) for u in range(formation.size)]      # ends at the home cube
-    accept = _spot_ok(site, world, formation, tracks, cfg.grid.clearance_m)
-    try:
-        spots = _launch_row(cfg, formation, whole, accept, tracks)
-    except SafetyError as exc:
-        raise _LevelSafetyError(str(exc)) from None
+    accept = _spot_ok(site, world, formation, tracks, cfg.grid.clearance_m, _band(cfg))
+    if spots is not None:                      # given (the exact-geometry flight): checked all the same
+        why = accept(spots)
+        if why:
+            raise SafetyError(f"launch spots: {why}")
+    else:
+        try:
+            spots = _launch_row(cfg, formation, whole, accept, tracks)
+        except SafetyError as exc:
+            raise _LevelSafetyError(str(exc)) from None
     fence = plan_limits(site, cfg, formation)[1]
     sorties = []
+    exclusions = exclusion_rings(site)
     for k, (group, route, (tracks, loiter)) in enumerate(zip(groups, routes, flown)):
         where = f"sortie {k + 1} of {len(routes)}: " if len(routes) > 1 else ""
         track = route.polyline_m
@@ -482,28 +521,35 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
         try:
             rtl, rtl_note = False, ""
             if template.return_mode == "rtl" and site.terrain is None:
-                rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, tracks, loiter, spots)
+                rtl, rtl_note, rtl_paths = _rtl_return(world, formation, template, tracks, loiter, spots, _band(cfg))
                 if rtl:
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
-            verify_flights(site, world, formation, paths, cfg.grid.clearance_m)
+            verify_flights(site, world, formation, paths, cfg.grid.clearance_m, _band(cfg))
             check_inside(paths, fence, [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
             check_endurance(formation, paths, template, len(group))
-            missions = _keep_in_time(formation, tuple(
+            fences = tuple(build_fence(p, spots[u], float(tracks[u][0, 2]), exclusions, cfg.fence, cfg.grid)
+                           for u, p in enumerate(paths))
+            for u, (p, geofence) in enumerate(zip(paths, fences)):
+                check_fence(p, geofence, formation.name(u))
+            timed = _keep_in_time(formation, tuple(
                 uav_mission(site, cfg, spots[u], g, t, loiter, template, autopilot, formation.name(u), rtl,
                             rtl_from=max(loiter) + 1 if loiter else None)
                 for u, (t, g) in enumerate(zip(tracks, spot_ground_m(site, spots)))), template, autopilot)
+            missions = tuple(with_fence(mission, fences[u], site.frame) for u, mission in enumerate(timed))
+            tolerance = launch_tolerance_m(site, formation, paths, cfg.grid.clearance_m, cfg.fence.margin_m)
         except EnduranceError as exc:
             err = EnduranceError(where + str(exc), exc.excess_s)
             err.sortie = k
             raise err from None
         except SafetyError as exc:
             raise SafetyError(where + str(exc)) from None
-        sorties.append(Sortie(hps[k], route, tuple(paths), sep, missions, rtl_note, tuple(tracks), tuple(loiter)))
+        sorties.append(Sortie(hps[k], route, tuple(paths), sep, missions, rtl_note, tuple(tracks), tuple(loiter),
+                              fences, tolerance))
     return spots, tuple(sorties)
 
 
 def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tracks,
-                hp_vertex, spots: np.ndarray) -> tuple[bool, str, list[np.ndarray]]:
+                hp_vertex, spots: np.ndarray, band: tuple[float, float] | None = None) -> tuple[bool, str, list[np.ndarray]]:
     """Whether every UAV may end with RTL: a straight line home at its own level, clear of everything.
 
     ArduCopter's RTL returns at the current altitude when it is above RTL_ALT, so each UAV keeps
@@ -519,7 +565,7 @@ def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tr
     paths = []
     for t, (e, n) in zip(tracks, np.asarray(spots, dtype=float)):
         end = t[last]
-        if not segment_is_clear(world, end, (e, n, end[2])):
+        if not segment_is_clear(world, end, (e, n, end[2]), band_m=band):
             return False, (f"RTL not used: the straight line home of {formation.name(len(paths))} is blocked; "
                            "flying the planned return instead"), []
         pts = np.vstack([[e, n, 0.0], [e, n, t[0, 2]], t[:last + 1], [e, n, end[2]], [e, n, 0.0]])

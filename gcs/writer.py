@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,9 @@ import shapely
 from shapely.geometry import mapping
 
 from . import __version__
+from .config import ARDUPILOT_FENCE_MARGIN_M
+from .fence import default_ceiling_m, fence_clearance
+from .swarm import level_step_m
 from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
 from .mission.waypoints import format_waypoints
@@ -85,6 +89,26 @@ def _legs(route) -> list[dict]:
     return [_leg_entry(leg) for leg in route.legs]
 
 
+def _fence_entry(sortie, u: int) -> dict:
+    """Keys ``fence`` and ``rally`` of UAV ``u`` in ``sortie``: polygons [[lat, lon], ...] exactly as its .plan
+    holds them, the ceiling, the margin and the least distances of its flight to them."""
+    if not sortie.fences:
+        return {}
+    fence, mission = sortie.fences[u], sortie.missions[u]
+    polys, i = [], 0
+    while i < len(mission.fence):
+        n = int(mission.fence[i].param1)
+        polys.append([[it.x / 1e7, it.y / 1e7] for it in mission.fence[i:i + n]])
+        i += n
+    clear = fence_clearance(sortie.paths_m[u], fence)
+    return {"fence": {"inclusion": polys[0], "exclusions": polys[1:], "ceiling_m": _r(fence.ceiling_m),
+                      "margin_m": fence.margin_m,
+                      "least_distance_m": {"inclusion": _r(clear.inclusion_m),
+                                           "exclusion": _r(clear.exclusion_m) if math.isfinite(clear.exclusion_m)
+                                           else None, "ceiling": _r(clear.ceiling_m)}},
+            "rally": [{"lat": r.x / 1e7, "lon": r.y / 1e7, "alt_m": r.z} for r in mission.rally]}
+
+
 def _return(sortie) -> str:
     return "rtl" if sortie.missions[0].items[-1].command == RTL else "planned"
 
@@ -114,6 +138,7 @@ def manifest(plan) -> dict:
                       "cruise_alt_m": _r(plan.sorties[0].route.polyline_m[0, 2] + up)})
         if not multi:
             entry["items"] = len(plan.sorties[0].missions[u].items)
+            entry.update(_fence_entry(plan.sorties[0], u))
         uavs.append(entry)
     first = plan.sorties[0]
     routes = [s.route for s in plan.sorties]
@@ -126,10 +151,15 @@ def manifest(plan) -> dict:
                             for p, r in zip(hp_ll, hp_r)],
         "limits": {"alt_min_m": cfg.grid.alt_min_m, "alt_max_m": cfg.grid.alt_max_m,
                    "a2a_range_m": _r(a2a_range_m(cfg.radio)), "a2a_margin_m": f.a2a_margin_m,
-                   "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m},
+                   "min_separation_m": f.min_separation_m, "clearance_m": cfg.grid.clearance_m,
+                   "level_margin_m": cfg.swarm.level_margin_m, "level_step_m": _r(level_step_m(cfg.swarm)),
+                   "launch_tolerance_m": plan.launch_tolerance_m},
+        "fence": {"margin_m": cfg.fence.margin_m, "ceiling_m": _r(default_ceiling_m(cfg.fence, cfg.grid)),
+                  "ardupilot_fence_margin_m": ARDUPILOT_FENCE_MARGIN_M},
         "route": {"planner": first.route.planner, "method": first.route.method,
                   "length_m": _r(sum(r.length_m for r in routes)), "steps": sum(r.steps for r in routes),
                   "exact_steps": sum(r.exact_steps for r in routes), "legs": [g for r in routes for g in _legs(r)],
+                  "flown": first.route.flown,
                   "separation_m": _r(plan.separation_m) if np.isfinite(plan.separation_m) else None},
         "mission": {"template": plan.template.name, "autopilot": plan.autopilot,
                     "cruise_speed_m_s": plan.template.cruise_speed_m_s, "dwell_s": plan.template.dwell_s,
@@ -172,7 +202,7 @@ def _sortie_section(plan, k: int) -> dict:
     start = sum(len(o.hps) for o in plan.sorties[:k])
     hp_ll = _lonlat(plan, plan.deployment.hps_m[list(s.hps)])
     uavs = [{"sysid": plan.formation.sysids[u], **_sortie_uav(plan, s, u, k + 1), "items": len(m.items),
-             "flight_time_s": _r(flight_time_s(s.paths_m[u], plan.template, len(s.hps)), 1)}
+             "flight_time_s": _r(flight_time_s(s.paths_m[u], plan.template, len(s.hps)), 1), **_fence_entry(s, u)}
             for u, m in enumerate(s.missions)]
     return {"sortie": k + 1,
             "hp_numbers": list(range(start + 1, start + len(s.hps) + 1)),

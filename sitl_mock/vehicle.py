@@ -59,6 +59,10 @@ class VehicleConfig:
     permissive: bool = False
     #: PX4: simulated seconds until home is known (HOME_POSITION); math.inf = never (no GPS fix)
     home_s: float = 1.0
+    #: a real vehicle's pace: each incoming packet is handled this long after it arrives (ms) ...
+    processing_ms: float = 0.0
+    #: ... at the next tick of its main loop (Hz; 0: at once).  ArduCopter's loop runs at 400 Hz.
+    loop_hz: float = 0.0
 
 
 class Vehicle:
@@ -82,6 +86,7 @@ class Vehicle:
                     self.items[t] = saved
         self.servers = {t: MissionServer(self, t) for t in _TYPES}
         self.channels: list = []
+        self.item_waits_s: list[float] = []   # MISSION_REQUEST written → its item read (transport.Channel)
         self.dirty = False
         self.armed = False
         self.mode = COPTER_MODES["STABILIZE"] if self.autopilot != "px4" else px4.HOLD

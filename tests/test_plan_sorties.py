@@ -114,9 +114,9 @@ def test_each_sortie_passes_the_review(six_km, capsys):
     for k in range(1, len(man["sorties"]) + 1):
         assert main(["review", str(six_km), "--sortie", str(k), "--no-html"]) == 0
         out = capsys.readouterr().out
-        assert f"12 of 12 checks passed (sortie {k} of {len(man['sorties'])})" in out
+        assert f"13 of 13 checks passed (sortie {k} of {len(man['sorties'])})" in out
     assert main(["review", str(six_km), "--no-html"]) == 0                  # every sortie in turn
-    assert capsys.readouterr().out.count("12 of 12 checks passed") == len(man["sorties"])
+    assert capsys.readouterr().out.count("13 of 13 checks passed") == len(man["sorties"])
     assert main(["review", str(six_km), "--sortie", str(len(man["sorties"]) + 1), "--no-html"]) == 2
 
 

@@ -14,7 +14,7 @@ import threading
 import time
 from pathlib import Path
 
-from ..errors import GcsError, LinkError, SafetyError, VerifyError
+from ..errors import ConfigError, GcsError, LinkError, SafetyError, VerifyError
 from ..link import SwarmFlight, download_mission, verify_mission
 from ..link.connection import m
 from ._c3 import C3Watch
@@ -36,8 +36,10 @@ def add_parser(sub) -> None:
     p.add_argument("--timeout-s", type=float, default=3600.0, help="give up following after this (default 3600)")
     p.add_argument("--ready-timeout-s", type=float, default=120.0,
                    help="wait this long for every vehicle to be ready to arm (default 120)")
-    p.add_argument("--spot-tolerance-m", type=float, default=5.0,
-                   help="each vehicle must stand this close to its planned launch spot (default 5 m)")
+    p.add_argument("--spot-tolerance-m", type=float, default=None,
+                   help="each vehicle must stand this close to its planned launch spot (m; default: the plan's "
+                        "manifest limits.launch_tolerance_m, derived from its separation, clearance and fence "
+                        f"margins; {FALLBACK_TOLERANCE_M:g} m for a manifest without it); may only be lowered")
     p.add_argument("--set-params", action="store_true",
                    help="set the vehicle parameters the plan needs (then read them back) instead of refusing")
     p.set_defaults(func=run)
@@ -47,6 +49,26 @@ def geodesic_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
     """WGS 84 geodesic distance in metres (pyproj)."""
     from pyproj import Geod
     return float(Geod(ellps="WGS84").inv(lon1, lat1, lon2, lat2)[2])
+
+
+#: launch-spot tolerance (m) for a plan directory whose manifest does not state one (written by hand)
+FALLBACK_TOLERANCE_M = 5.0
+
+
+def spot_tolerance_m(manifest: dict, requested: float | None) -> float:
+    """The launch-spot tolerance (m): the plan's ``limits.launch_tolerance_m`` (gcs/launch.py), or ``requested``
+    if smaller; a larger request is refused — it would let a vehicle eat the margins the plan checked."""
+    import math
+    plan = (manifest.get("limits") or {}).get("launch_tolerance_m")
+    if requested is not None and not (math.isfinite(requested) and requested >= 0):
+        raise ConfigError(f"--spot-tolerance-m {requested!r}: give a distance in metres >= 0")
+    if not isinstance(plan, (int, float)) or isinstance(plan, bool):
+        return FALLBACK_TOLERANCE_M if requested is None else requested
+    if requested is not None and requested > plan + 1e-9:
+        raise ConfigError(f"--spot-tolerance-m {requested:g} m is more than the plan allows ({plan:g} m, manifest "
+                          "limits.launch_tolerance_m): a vehicle that far off its spot could eat the separation, "
+                          "clearance or fence margin the plan checked; re-plan with a wider swarm.launch_spacing_m")
+    return float(plan if requested is None else requested)
 
 
 def check_on_spot(uav, pos, tolerance_m: float) -> None:
@@ -63,7 +85,7 @@ def check_on_spot(uav, pos, tolerance_m: float) -> None:
     if d > tolerance_m or alt > 2.0:
         raise SafetyError(f"sysid {uav.sysid}: stands {d:.1f} m from its launch spot ({home.lat_deg:.7f}, "
                           f"{home.lon_deg:.7f}) at {alt:.1f} m: place it there on the ground before flying "
-                          "(manifest.json uavs[].launch), or raise --spot-tolerance-m")
+                          f"(manifest.json uavs[].launch); the plan allows {tolerance_m:g} m")
 
 
 def _hp_seqs(uav) -> list[int]:
@@ -115,6 +137,7 @@ def preflight(args, autopilot: str, uavs, by_sysid, cfg) -> None:
 def run(args) -> int:
     autopilot, uavs = read_plan_uavs(args.dir, args.sortie)
     manifest = _manifest(args.dir, args.sortie)
+    tolerance = spot_tolerance_m(manifest, args.spot_tolerance_m)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
     hp_of = {u.sysid: {seq: k + 1 for k, seq in enumerate(_hp_seqs(u))} for u in uavs}
@@ -141,7 +164,7 @@ def run(args) -> int:
         wait_ready(flight, uavs, args)
         tel = flight.telemetry()
         for u in uavs:
-            check_on_spot(u, tel[u.sysid].position, args.spot_tolerance_m)
+            check_on_spot(u, tel[u.sysid].position, tolerance)
         started = []
         flight_started = flight.start([u.sysid for u in uavs], on_started=lambda s, dt: (
             started.append(s), say(f"sysid {s}: armed and started ({dt:.1f} s)")))

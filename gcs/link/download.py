@@ -68,8 +68,9 @@ def _download(link: Link, sysid: int, mission_type: int, progress: Progress | No
                 if msg.get_type() == "MISSION_COUNT":
                     count = msg.count
                     rto.sample(time.monotonic() - t_sent)
-                elif msg.get_type() == "MISSION_ACK" and msg.type not in (m.MAV_MISSION_ACCEPTED,
-                                                                          m.MAV_MISSION_INVALID_SEQUENCE):
+                elif msg.get_type() == "MISSION_ACK" and msg.type == m.MAV_MISSION_INVALID_SEQUENCE:
+                    continue    # ArduPilot's answer to a stray (duplicated) item of the upload, not to our list
+                elif msg.get_type() == "MISSION_ACK" and msg.type != m.MAV_MISSION_ACCEPTED:
                     if info.autopilot_name == "px4" and msg.type == m.MAV_MISSION_ERROR:
                         continue    # PX4 aborting the previous listing on a late duplicate request
                     if msg.type == m.MAV_MISSION_DENIED:

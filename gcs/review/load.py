@@ -70,6 +70,8 @@ class UavFlight:
     cruise_speed_m_s: float       # the last DO_CHANGE_SPEED of the mission, else the manifest's
     #: every leg at the DO_CHANGE_SPEED in force (else the manifest's speed) + dwell + NAV_DELAY holds (s)
     flight_s: float = math.nan
+    plan_fence: tuple = ()        # MAV_MISSION_TYPE_FENCE items of the .plan's geoFence
+    plan_rally: tuple = ()        # MAV_MISSION_TYPE_RALLY items of the .plan's rallyPoints
 
     @property
     def name(self) -> str:
@@ -264,18 +266,19 @@ def flown_path(mission: Mission, site: Site, launch_m: np.ndarray, base_m: float
             _frozen(dwell), speed, (tuple(legs), holds))
 
 
-def _plan_diff(wp: Mission, plan_path: Path) -> tuple[str, ...]:
+def _plan_diff(wp: Mission, plan_path: Path) -> tuple[tuple[str, ...], Mission | None]:
+    """(differences between the .waypoints and the .plan, the .plan's mission or None if unreadable)."""
     try:
         other = read_plan(plan_path, autopilot=wp.autopilot)
     except GcsError as exc:
-        return (str(exc),)
+        return (str(exc),), None
     if len(other.items) != len(wp.items):
-        return (f"{plan_path.name} holds {len(other.items)} items, the .waypoints {len(wp.items)}",)
+        return (f"{plan_path.name} holds {len(other.items)} items, the .waypoints {len(wp.items)}",), other
     out = []
     for a, b in zip(wp.items, other.items):
         for d in wire_diff(a, b):
             out.append(f"{plan_path.name} item {a.seq}: {d}")
-    return tuple(out)
+    return tuple(out), other
 
 
 def _uav(directory: Path, u: dict, m: dict, site: Site, autopilot: str) -> UavFlight:
@@ -299,9 +302,10 @@ def _uav(directory: Path, u: dict, m: dict, site: Site, autopilot: str) -> UavFl
     if not math.isfinite(speed):
         speed = default
     flight_s = sum(L / (v if math.isfinite(v) else default) for L, v in legs) + holds + float(np.sum(dwell))
-    return UavFlight(sysid, str(u.get("role")), file, plan_file, mission, _plan_diff(mission, directory / plan_file),
+    diff, plan = _plan_diff(mission, directory / plan_file)
+    return UavFlight(sysid, str(u.get("role")), file, plan_file, mission, diff,
                      _frozen(off), _frozen(launch), _frozen(home), items, nav, seqs, cmds, dwell, path, speed,
-                     flight_s)
+                     flight_s, plan.fence if plan is not None else (), plan.rally if plan is not None else ())
 
 
 def _hps(directory: Path, site: Site, points) -> np.ndarray:

@@ -67,17 +67,19 @@ def _closed_cells(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def segment_cells(grid: Grid, p, q):
+def segment_cells(grid: Grid, p, q, band_m: tuple[float, float] | None = None):
     """The cells the rule of :func:`segment_is_clear` tests for the segment p → q, and the altitude there.
 
     Returns ``(ii, jj, z)``: (T, 4) integer cell indices (possibly outside the grid) around each
     of the T evaluation points (ends and grid-line crossings) and their (T,) altitudes; ``None``
-    when the segment leaves the band ``[z_m[0], z_m[-1]]``.
+    when the segment leaves the band ``band_m`` (default the layer centres ``[z_m[0], z_m[-1]]``;
+    a stacked UAV's level may lie between or above them).
     """
     p = np.asarray(p, dtype=float).reshape(3)
     q = np.asarray(q, dtype=float).reshape(3)
-    tol = 1e-9 * max(1.0, abs(float(grid.z_m[-1])))
-    if min(p[2], q[2]) < grid.z_m[0] - tol or max(p[2], q[2]) > grid.z_m[-1] + tol:
+    lo, hi = band_m if band_m is not None else (float(grid.z_m[0]), float(grid.z_m[-1]))
+    tol = 1e-9 * max(1.0, abs(hi))
+    if min(p[2], q[2]) < lo - tol or max(p[2], q[2]) > hi + tol:
         return None
     origin = np.array([grid.x0, grid.y0])
     u0 = (p[:2] - origin) / grid.cell_m
@@ -98,14 +100,14 @@ def segment_cells(grid: Grid, p, q):
     return ii, jj, z
 
 
-def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0) -> bool:
+def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0, band_m: tuple[float, float] | None = None) -> bool:
     """True iff the straight segment p → q (local metres) keeps the clearance (module rule).
 
     Exact against ``grid.top_m``: the segment's ground track is walked through every cell
     it meets (closed supercover) and its lowest altitude over each must exceed
-    ``top_m + margin_m``; it must also stay within the band ``[z_m[0], z_m[-1]]``.
+    ``top_m + margin_m``; it must also stay within the band ``band_m`` (see :func:`segment_cells`).
     """
-    cells = segment_cells(grid, p, q)
+    cells = segment_cells(grid, p, q, band_m)
     if cells is None:
         return False
     ii, jj, z = cells
