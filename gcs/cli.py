@@ -22,7 +22,7 @@ from typing import Sequence
 
 from . import __version__
 from .errors import GcsError
-from .interrupts import RECEIVED, interrupted_message, on_sigint, was_interrupted
+from .interrupts import RECEIVED, interrupted_message, on_sigint, unraisable_hook, was_interrupted
 
 #: subcommand → its one-line help (what ``gcs --help`` lists, in this order); tests/test_cli.py checks that
 #: each module registers the same text
@@ -89,6 +89,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``gcs`` console script; returns the exit code (never raises, but SystemExit of --help)."""
     previous = signal.signal(signal.SIGINT, on_sigint) if _main_thread() else None
+    previous_hook, sys.unraisablehook = sys.unraisablehook, unraisable_hook
     RECEIVED.clear()
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
@@ -105,6 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _interrupted(previous, debug)
         return _error(exc, debug)
     finally:
+        sys.unraisablehook = previous_hook
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
 

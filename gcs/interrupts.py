@@ -28,6 +28,20 @@ def on_sigint(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
+def unraisable_hook(unraisable) -> None:
+    """``sys.unraisablehook`` for the CLI: a Ctrl-C that landed in a ``__del__`` or a weakref callback.
+
+    Python cannot raise there; it would print "Exception ignored in …" with a traceback and lose the
+    interrupt.  Deliver the signal again instead, so KeyboardInterrupt is raised in ordinary code next.
+    """
+    if isinstance(unraisable.exc_value, KeyboardInterrupt) or unraisable.exc_type is KeyboardInterrupt:
+        # raising here (raise_signal, interrupt_main) would be ignored again: signal from another thread,
+        # so that the handler runs once this finaliser has returned
+        threading.Timer(0.001, os.kill, (os.getpid(), signal.SIGINT)).start()
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def was_interrupted(exc: BaseException | None = None) -> bool:
     """Ctrl-C was pressed, or ``exc`` comes from a KeyboardInterrupt (an import it broke raises ImportError)."""
     seen = set()

@@ -161,3 +161,28 @@ def test_an_interrupt_during_the_swap_is_held_until_the_new_folder_is_in_place(t
     assert (out / "uav1.waypoints").read_text() == "new"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["plan"]
     assert COMPLETED[-1] == str(out)
+
+
+def test_an_interrupt_inside_a_finaliser_is_raised_again_not_printed(capfd):
+    """Ctrl-C landing in a library's ``__del__`` (llvmlite's, in CI) must not print "Exception ignored"."""
+    import signal
+    import sys
+    import time
+
+    from gcs.interrupts import on_sigint, unraisable_hook
+
+    class Finalised:
+        def __del__(self):
+            raise KeyboardInterrupt     # what on_sigint does when the signal lands here
+
+    previous, previous_hook = signal.signal(signal.SIGINT, on_sigint), sys.unraisablehook
+    sys.unraisablehook = unraisable_hook
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            obj = Finalised()
+            del obj
+            time.sleep(5)              # the re-delivered signal is raised here, in ordinary code
+    finally:
+        sys.unraisablehook = previous_hook
+        signal.signal(signal.SIGINT, previous)
+    assert "Exception ignored" not in capfd.readouterr().err
