@@ -24,6 +24,7 @@ from .fence import default_ceiling_m, fence_clearance
 from .swarm import level_step_m
 from .mission.items import mavlink2
 from .mission.qgc_plan import format_plan
+from .mission.timing import RATES
 from .mission.waypoints import format_waypoints
 from .output import reserve_dir
 from .footprint import GUARD_M, inscribed_radius_m, served_by
@@ -163,6 +164,7 @@ def manifest(plan) -> dict:
                   "separation_m": _r(plan.separation_m) if np.isfinite(plan.separation_m) else None},
         "mission": {"template": plan.template.name, "autopilot": plan.autopilot,
                     "cruise_speed_m_s": plan.template.cruise_speed_m_s, "dwell_s": plan.template.dwell_s,
+                    "climb_rate_m_s": RATES[plan.autopilot].up_m_s, "descent_rate_m_s": RATES[plan.autopilot].down_m_s,
                     "max_items": plan.template.max_items(plan.autopilot),
                     "endurance_s": plan.template.endurance_s, "reserve_fraction": plan.template.reserve_fraction,
                     "return": _return(first) if not multi else

@@ -2,14 +2,19 @@
 
 PARAM_REQUEST_READ (by name, or by index when ``param_index`` >= 0) answers one PARAM_VALUE;
 PARAM_REQUEST_LIST streams them all; PARAM_SET stores the value (rounded to the parameter's type,
-as AP_Param does) and answers PARAM_VALUE with what is now held.  An unknown name gets no answer,
-as on ArduPilot.  Values travel as floats (ArduPilot sets MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT).
+as AP_Param does: an integer gets 0.01 added away from zero, is truncated and clamped to its type)
+and answers PARAM_VALUE with what is now held, on every link.  An unknown name, a NaN or an infinite
+value gets no answer and changes nothing, as ``GCS_MAVLINK::handle_param_set`` does.  Values travel
+as floats (ArduPilot sets MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT).
 
-Defaults are ArduCopter 4.x's; the mock's flight reads WPNAV_SPEED_UP / _DN, RTL_ALT and DISARM_DELAY.
+Defaults and types are ArduCopter 4.x's (RTL_ALT is an AP_Int32 in cm); the mock's flight reads
+WPNAV_SPEED_UP / _DN, RTL_ALT, DISARM_DELAY and, with the fence on, FENCE_ALT_MAX - FENCE_MARGIN as a
+cap of the RTL altitude (``ModeRTL::compute_return_target``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from .dialect import mavlink2 as m
@@ -25,9 +30,10 @@ ARDUCOPTER_PARAMS: dict[str, tuple[int, float]] = {
     "FENCE_ALT_MAX": (F, 100.0),       # m
     "FENCE_RADIUS": (F, 300.0),        # m
     "FENCE_MARGIN": (F, 2.0),          # m
-    "RTL_ALT": (I16, 1500),            # cm (0: return at the current altitude)
+    "RTL_ALT": (I32, 1500),            # cm: RTL climbs to at least this, never descends (0: current altitude)
     "RTL_ALT_FINAL": (I16, 0),         # cm
-    "RTL_SPEED": (F, 0.0),             # cm/s (0: WPNAV_SPEED)
+    "RTL_CLIMB_MIN": (I16, 0),         # cm climbed at least on entering RTL
+    "RTL_SPEED": (I16, 0),             # cm/s (0: WPNAV_SPEED)
     "LAND_SPEED": (I16, 50),           # cm/s below LAND_ALT_LOW
     "WPNAV_SPEED": (F, 1000.0),        # cm/s
     "WPNAV_SPEED_UP": (F, 250.0),      # cm/s
@@ -42,7 +48,7 @@ def _typed(kind: int, value: float) -> float:
     if kind == F:
         return float(value)
     lo, hi = {I8: (-128, 127), I16: (-32768, 32767), I32: (-2**31, 2**31 - 1)}[kind]
-    return float(max(lo, min(hi, int(value))))
+    return float(max(lo, min(hi, int(value + math.copysign(0.01, value)))))
 
 
 @dataclass
@@ -64,6 +70,14 @@ class ParamTable:
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
+
+    def rtl_alt_m(self) -> float:
+        """The altitude RTL climbs to (m; it never descends): RTL_ALT, capped at FENCE_ALT_MAX - FENCE_MARGIN
+        when the altitude fence is on, as ``ModeRTL::compute_return_target`` does."""
+        alt = self.values["RTL_ALT"] / 100.0
+        if self.values["FENCE_ENABLE"] >= 1 and int(self.values["FENCE_TYPE"]) & 1:
+            alt = min(alt, self.values["FENCE_ALT_MAX"] - self.values["FENCE_MARGIN"])
+        return alt
 
     def message(self, name: str):
         names = list(self.values)
@@ -90,7 +104,7 @@ class ParamTable:
             return True
         if kind == "PARAM_SET":
             name = self._name(msg.param_id)
-            if name in self.values:
+            if name in self.values and math.isfinite(msg.param_value):
                 self.values[name] = _typed(self.kinds[name], msg.param_value)
                 broadcast(self.message(name))       # ArduPilot tells every link of the change
             return True

@@ -52,13 +52,15 @@ def replace_vehicle(f: Fleet, sysid: int, **changes) -> None:
     f.call(apply)
 
 
-def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 7200.0, reached: list | None = None):
+def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 7200.0, reached: list | None = None,
+               rtl_alt_m=None):
     """Fly ``missions`` (gcs Missions, head first) together on the mock's kinematics, in simulated time.
 
     Each vehicle stores its items as the autopilot does (:func:`sitl_mock.storage.store_item`),
     stands at its mission's home and starts at t = 0.  Returns (times (T,), positions (U, T, 3) as
     lat, lon in degrees and altitude above home in metres); a landed vehicle stays where it landed.
-    ``reached`` collects (vehicle index, seq, simulated s) of every MISSION_ITEM_REACHED.
+    ``reached`` collects (vehicle index, seq, simulated s) of every MISSION_ITEM_REACHED; ``rtl_alt_m``
+    (one per mission) is each ArduPilot vehicle's RTL altitude (:meth:`ParamTable.rtl_alt_m`).
     """
     import numpy as np
     from . import px4 as px4m
@@ -66,7 +68,7 @@ def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 72
     from .storage import Item, store_item
 
     flights = []
-    for mission in missions:
+    for u, mission in enumerate(missions):
         stored = []
         for it in mission.items:
             result, kept = store_item(autopilot, Item(it.seq, it.frame, it.command, it.current, it.autocontinue,
@@ -79,6 +81,8 @@ def fly_in_sim(missions, autopilot: str, *, dt_s: float = 0.5, max_s: float = 72
         px4 = autopilot == "px4"
         rates = ({"speed_m_s": px4m.SPEED_M_S, "up_m_s": px4m.UP_M_S, "down_m_s": px4m.DOWN_M_S,
                   "land_m_s": px4m.LAND_M_S} if px4 else {})
+        if rtl_alt_m is not None and not px4:
+            rates["rtl_alt_m"] = float(rtl_alt_m[u])
         flights.append(MissionFlight(stored, home, Pose(home[0], home[1], 0.0), 0 if px4 else 1, px4=px4, **rates))
     times, track = [], []
     t = 0.0

@@ -242,7 +242,7 @@ class Vehicle:
         p = self.params
         return {"speed_m_s": p["WPNAV_SPEED"] / 100, "up_m_s": p["WPNAV_SPEED_UP"] / 100,
                 "down_m_s": p["WPNAV_SPEED_DN"] / 100, "land_m_s": p["LAND_SPEED"] / 100,
-                "rtl_alt_m": p["RTL_ALT"] / 100, "px4": self.autopilot == "px4"}
+                "rtl_alt_m": p.rtl_alt_m(), "px4": self.autopilot == "px4"}
 
     def set_armed(self, armed: bool, text: str) -> None:
         """Arm or disarm (with ArduPilot's STATUSTEXT); disarming ends any flight."""

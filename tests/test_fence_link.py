@@ -26,6 +26,7 @@ from sitl_mock.testing import fleet
 from test_sitl_mock import RawGcs, download_raw, item_msg, upload_raw
 
 LAT, LON = -35.363261, 149.165230
+FENCE_PARAMS = ("FENCE_ENABLE", "FENCE_TYPE", "FENCE_ALT_MAX", "FENCE_MARGIN", "FENCE_ACTION")
 
 
 def _seq(items):
@@ -155,5 +156,21 @@ def test_gcs_upload_puts_every_uavs_fence_and_rally_on_its_vehicle_and_verifies_
             n_fence = len(u["fence"]["inclusion"]) + sum(len(e) for e in u["fence"]["exclusions"])
             assert len(v.items[FENCE]) == n_fence and len(v.items[RALLY]) == 1
             assert v.items[RALLY][0].z == u["rally"][0]["alt_m"]
-    text = capsys.readouterr().out
-    assert text.count("rally 1 items verified") == 5 and "fence" in text
+            # the parameters that make ArduCopter enforce that fence, set with it and read back
+            held = fleets[u["sysid"]].call(lambda v=v: {k: v.params[k] for k in FENCE_PARAMS})
+            assert held == {"FENCE_ENABLE": 1, "FENCE_TYPE": 1 | 4, "FENCE_ALT_MAX": u["fence"]["ceiling_m"],
+                            "FENCE_MARGIN": 2.0, "FENCE_ACTION": 5}          # a planned return: no straight RTL
+            assert held["FENCE_MARGIN"] < u["fence"]["margin_m"]
+        text = capsys.readouterr().out
+        assert text.count("rally 1 items verified") == 5 and text.count("set FENCE_ENABLE 0 -> 1") == 5
+        # a parameter that does not stick fails that vehicle's upload, naming it
+        first = man["uavs"][0]
+        fl, sysid = fleets[first["sysid"]], first["sysid"]
+        v = fl.vehicle(sysid)
+        fl.call(lambda: (v.params.kinds.update(FENCE_ALT_MAX=C.MAV_PARAM_TYPE_INT8), v.params.values.update(
+            FENCE_ALT_MAX=100.0)))                               # an int8 holds at most 127
+        assert main(["upload", str(out), "--quiet"] + urls) == 1
+        err = capsys.readouterr().err
+        assert (f"sysid {sysid}: fence parameters: set FENCE_ALT_MAX to {first['fence']['ceiling_m']:g} but the "
+                "vehicle holds 127") in err and "not enforced as planned" in err
+        assert err.count("gcs: error:") == 1

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from sitl_mock import Fleet, FleetConfig, VehicleConfig
@@ -141,12 +142,21 @@ def test_parameters_are_read_and_set_as_ardupilot_serves_them(fleet):
     assert (pv.param_id, pv.param_value, pv.param_type) == ("DISARM_DELAY", 7.0, m.MAV_PARAM_TYPE_INT8)
     g.send(m.MAVLink_param_request_read_message(1, 1, b"", pv.param_index))
     assert g.recv({"PARAM_VALUE"}).param_id == "DISARM_DELAY"                          # by index
-    g.send(m.MAVLink_param_set_message(1, 1, b"RTL_ALT", 2000.7, m.MAV_PARAM_TYPE_INT16))
+    g.send(m.MAVLink_param_set_message(1, 1, b"RTL_ALT", 2000.7, m.MAV_PARAM_TYPE_INT32))
+    pv = g.recv({"PARAM_VALUE"})                                  # RTL_ALT is an AP_Int32 (cm), echoed as a float
+    assert (pv.param_id, pv.param_value, pv.param_type) == ("RTL_ALT", 2000.0, m.MAV_PARAM_TYPE_INT32)
+    g.send(m.MAVLink_param_set_message(1, 1, b"RTL_ALT", 2999.995, m.MAV_PARAM_TYPE_INT32))
+    assert g.recv({"PARAM_VALUE"}).param_value == 3000.0          # AP_Param adds 0.01 before truncating
+    g.send(m.MAVLink_param_set_message(1, 1, b"FENCE_ALT_MAX", 123.456789, m.MAV_PARAM_TYPE_REAL32))
     pv = g.recv({"PARAM_VALUE"})
-    assert (pv.param_id, pv.param_value, pv.param_type) == ("RTL_ALT", 2000.0, m.MAV_PARAM_TYPE_INT16)
+    assert pv.param_value == float(np.float32(123.456789)) and pv.param_type == m.MAV_PARAM_TYPE_REAL32
+    for name, value in ((b"NO_SUCH_PARAM", 1.0), (b"RTL_ALT", float("nan")), (b"FENCE_ALT_MAX", float("inf"))):
+        g.send(m.MAVLink_param_set_message(1, 1, name, value, m.MAV_PARAM_TYPE_REAL32))
+        assert g.recv({"PARAM_VALUE"}, 0.3) is None               # ArduPilot: ignored, no answer
     g.send(m.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1))
     assert g.recv({"PARAM_VALUE"}, 0.5) is None                                        # ArduPilot: silence
-    assert f.call(lambda: f.vehicles[0].params["RTL_ALT"]) == 2000.0
+    assert f.call(lambda: (f.vehicles[0].params["RTL_ALT"], f.vehicles[0].params["FENCE_ALT_MAX"])) == (
+        3000.0, float(np.float32(123.456789)))
 
 
 def test_plan_flag_starts_one_vehicle_per_uav_with_its_sysid_at_its_launch_spot(tmp_path):

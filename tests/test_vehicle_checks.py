@@ -52,24 +52,41 @@ def test_parameters_the_plan_cannot_fly_with_are_refused_then_set_and_read_back(
     d = _plan_dir(tmp_path, [1, 2], n=3)
     bad = {"DISARM_DELAY": 2, "WPNAV_SPEED_UP": 500, "FENCE_ENABLE": 1, "FENCE_ALT_MAX": 15}
     # vehicle 2 flies up to 20.75 m (sample_mission: 20 m + 0.25 m per waypoint, 4 waypoints): a 10 m margin -> 31 m
+    wants = ("sysid 2: DISARM_DELAY = 2, needs 10", "sysid 2: WPNAV_SPEED_UP = 500, needs 250",
+             "sysid 2: FENCE_ALT_MAX = 15, needs 31 (the mission climbs to 20.8 m)",
+             "sysid 2: FENCE_ACTION = 1, needs 5", "--set-params")
     with contextlib.ExitStack() as stack:
         fs = _fleets(stack, [1, 2], {2: {"params": bad}}, warmup_s=0.0)
         urls = _urls(fs)
-        assert main(["upload", str(d)] + urls + QUICK + FORCE) == 0
+        v1, v2 = fs[1].vehicles[0], fs[2].vehicles[0]
+        assert main(["upload", str(d)] + urls + QUICK + FORCE) == 1           # the upload checks them too,
+        err = capsys.readouterr().err
+        assert all(text in err for text in wants) and "sysid 1:" not in err    # (vehicle 1 has the defaults)
+        assert fs[1].call(lambda: len(v1.items[MISSION])) == fs[2].call(lambda: len(v2.items[MISSION])) == 1
+        assert main(["upload", str(d), "--set-params"] + urls + FORCE) == 0   # before anything is sent
+        assert "sysid 2: DISARM_DELAY set 2 -> 10 (read back)" in capsys.readouterr().out
+        fs[2].call(lambda: v2.params.values.update({**bad, "FENCE_ACTION": 1.0}))   # changed since
         assert main(["fly", str(d)] + urls + QUICK) == 1
         err = capsys.readouterr().err
-        for text in ("sysid 2: DISARM_DELAY = 2, needs 10", "sysid 2: WPNAV_SPEED_UP = 500, needs 250",
-                     "sysid 2: FENCE_ALT_MAX = 15, needs 31 (the mission climbs to 20.8 m)",
-                     "sysid 2: FENCE_ACTION = 1, needs 5", "--set-params"):
-            assert text in err
-        assert "sysid 1:" not in err                               # vehicle 1 has ArduCopter's defaults
+        assert all(text in err for text in wants) and "sysid 1:" not in err
         assert _events(fs[1]) == [] and _events(fs[2]) == []      # nothing armed
         assert main(["fly", str(d), "--set-params", "--timeout-s", "60"] + urls) == 0
         out = capsys.readouterr().out
         assert "sysid 2: DISARM_DELAY set 2 -> 10 (read back)" in out
         assert "sysid 2: WPNAV_SPEED_UP set 500 -> 250 (read back)" in out
-        v2 = fs[2].vehicles[0]
         held = fs[2].call(lambda: {k: v2.params[k] for k in ("DISARM_DELAY", "WPNAV_SPEED_UP", "FENCE_ALT_MAX",
                                                              "FENCE_ACTION")})
         assert held == {"DISARM_DELAY": 10.0, "WPNAV_SPEED_UP": 250.0, "FENCE_ALT_MAX": 31.0, "FENCE_ACTION": 5.0}
         assert "sysid 2: landed" in out
+
+
+def test_the_climb_and_descent_rates_checked_are_the_manifests(tmp_path):
+    from gcs.commands._params import expected
+    from gcs.commands._vehicles import read_plan_uavs
+    from sitl_mock.params import ARDUCOPTER_PARAMS
+    _, (uav,) = read_plan_uavs(_plan_dir(tmp_path, [1]))
+    defaults = {k: v for k, (_, v) in ARDUCOPTER_PARAMS.items()}
+    assert expected(uav, {"mission": {}}, defaults) == []                       # ArduCopter's 2.5 / 1.5 m/s
+    found = expected(uav, {"mission": {"climb_rate_m_s": 3.0, "descent_rate_m_s": 1.5}}, defaults)
+    assert [(mm.name, mm.value, mm.want) for mm in found] == [("WPNAV_SPEED_UP", 250, 300)]
+    assert "the plan's timing assumes 3 m/s" in str(found[0])

@@ -24,6 +24,9 @@ def add_parser(sub) -> None:
     p.add_argument("dir", metavar="DIR", help="a folder written by gcs plan --out DIR")
     p.add_argument("--force", action="store_true",
                    help="upload even if gcs review DIR fails (not recommended: fix the plan instead)")
+    p.add_argument("--set-params", action="store_true",
+                   help="set the vehicle parameters the plan needs (then read them back) instead of refusing "
+                        "before anything is sent; the fence's own parameters are always set with the fence")
     add_link_flags(p)
     add_sortie_flag(p, "upload")
     p.set_defaults(func=run)
@@ -43,7 +46,8 @@ def rewrite_summary(rewrites) -> str:
     return "; ".join(parts)
 
 
-def upload_one(link, uav, bars: ProgressBars, cancel: threading.Event | None = None) -> dict:
+def upload_one(link, uav, bars: ProgressBars, cancel: threading.Event | None = None, manifest: dict | None = None
+               ) -> dict:
     """Upload, read back and verify one UAV; a row of the table (never raises a GcsError)."""
     row = {"sysid": uav.sysid, "role": uav.role, "url": link.url, "items": len(uav.mission.items),
            "upload_s": None, "status": "", "ok": False, "notes": []}
@@ -84,7 +88,7 @@ def upload_one(link, uav, bars: ProgressBars, cancel: threading.Event | None = N
     if report.rewrites:
         row["rewrites"] = rewrite_summary(report.rewrites)
     if report.ok:
-        extra = _upload_fence_rally(link, uav)
+        extra = _upload_fence_rally(link, uav, manifest or {})
         if extra.startswith("FAILED"):
             row["ok"], row["status"] = False, f"sysid {uav.sysid}: {extra.removeprefix('FAILED: ')}"
         elif extra:
@@ -93,10 +97,13 @@ def upload_one(link, uav, bars: ProgressBars, cancel: threading.Event | None = N
     return row
 
 
-def _upload_fence_rally(link, uav) -> str:
-    """Upload the UAV's geofence and rally points, read each back and verify it: 'fence 33 and rally 1
-    items verified', '' when it has none, or 'FAILED: …' naming what the vehicle refused or holds."""
-    done = []
+def _upload_fence_rally(link, uav, manifest: dict) -> str:
+    """Upload the UAV's geofence and rally points, read each back and verify it, then set the parameters that
+    make the vehicle enforce the fence (:func:`~gcs.commands._params.set_fence_params`): 'fence 33 and rally 1
+    items verified; set FENCE_ENABLE 0 -> 1, …', '' when it has none, or 'FAILED: …' naming what the vehicle
+    refused or holds."""
+    from ._params import set_fence_params
+    done, fence_set = [], []
     autopilot = link.vehicles[uav.sysid].autopilot_name
     for kind, what, items in ((FENCE, "fence", uav.mission.fence), (RALLY, "rally", uav.mission.rally)):
         if not items:
@@ -110,7 +117,14 @@ def _upload_fence_rally(link, uav) -> str:
         if not report.ok:
             return f"FAILED: {what}: {report.summary()}"
         done.append(f"{what} {len(items)}")
-    return f"{' and '.join(done)} items verified" if done else ""
+        if kind == FENCE:
+            try:
+                fence_set = set_fence_params(link, uav, manifest)
+            except GcsError as exc:
+                return (f"FAILED: fence parameters: {str(exc).removeprefix(f'sysid {uav.sysid}: ')} — the fence is "
+                        "on board but not enforced as planned")
+    text = f"{' and '.join(done)} items verified" if done else ""
+    return text + (f"; set {', '.join(fence_set)} (read back)" if fence_set else "")
 
 
 def run(args) -> int:
@@ -121,11 +135,16 @@ def run(args) -> int:
         print("warning: --force: uploading without the review gate", file=sys.stderr)
     else:
         refuse_if_failed(args.dir, sortie=args.sortie)   # SafetyError naming the failed checks
+    from ._params import check_params
+    from .fly import _manifest
     autopilot, uavs = read_plan_uavs(args.dir, args.sortie)
+    manifest = _manifest(args.dir, args.sortie)
     cfg = link_config(args)
     by_sysid, links = open_links(args, [u.sysid for u in uavs], cfg)
     try:
         check_autopilots(autopilot, uavs, by_sysid)
+        check_params(manifest, uavs, by_sysid, set_them=args.set_params, say=None if args.quiet else print,
+                     fence=False)          # the fence's own parameters are set with the fence
     except GcsError:
         for lk in links:
             lk.close()
@@ -137,7 +156,7 @@ def run(args) -> int:
     try:
         def work(u):
             try:
-                rows[u.sysid] = upload_one(by_sysid[u.sysid], u, bars, cancel)
+                rows[u.sysid] = upload_one(by_sysid[u.sysid], u, bars, cancel, manifest)
             finally:
                 finished[u.sysid].set()
         threads = [threading.Thread(target=work, args=(u,), name=f"upload {u.sysid}", daemon=True) for u in uavs]
