@@ -123,10 +123,11 @@ def config_from_args(a: argparse.Namespace) -> FleetConfig:
             raise SystemExit(f"sitl_mock: --plan: {exc}") from None
         autopilot = a.autopilot or plan_autopilot
     params = dict(a.param)
-    from .params import ARDUCOPTER_PARAMS
-    unknown = [k for k in params if k not in ARDUCOPTER_PARAMS]
+    from .params import ARDUCOPTER_PARAMS, PX4_PARAMS
+    table = PX4_PARAMS if autopilot == "px4" else ARDUCOPTER_PARAMS
+    unknown = [k for k in params if k not in table]
     if unknown:
-        raise SystemExit(f"sitl_mock: --param: unknown parameter {unknown[0]}; known: {', '.join(ARDUCOPTER_PARAMS)}")
+        raise SystemExit(f"sitl_mock: --param: unknown parameter {unknown[0]}; known: {', '.join(table)}")
     if a.require_signing and a.signing_key is None:
         raise SystemExit("sitl_mock: --require-signing needs --signing-key HEX")
     if a.vehicles < 1 or not 1 <= a.sysid_base <= 255 - a.vehicles + 1:

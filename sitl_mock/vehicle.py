@@ -97,7 +97,7 @@ class Vehicle:
         self.reached_log: list[int] = []
         #: (simulated s since boot, event): "armed", "mission start", "disarmed: <why>" — for tests
         self.events: list[tuple[float, str]] = []
-        self.params = ParamTable.ardupilot(cfg.params)
+        self.params = ParamTable.ardupilot(cfg.params, px4=self.autopilot == "px4")
         #: the streams of a link after each of its requests (for tests)
         self.stream_requests: list[list[str]] = []
         self.copter = Copter(self)
@@ -236,13 +236,7 @@ class Vehicle:
 
     def flight_rates(self) -> dict:
         """Speeds of the kinematic flight from the parameters (cm -> m)."""
-        if self.autopilot == "px4":
-            return {"speed_m_s": px4.SPEED_M_S, "up_m_s": px4.UP_M_S, "down_m_s": px4.DOWN_M_S,
-                    "land_m_s": px4.LAND_M_S, "px4": True}
-        p = self.params
-        return {"speed_m_s": p["WPNAV_SPEED"] / 100, "up_m_s": p["WPNAV_SPEED_UP"] / 100,
-                "down_m_s": p["WPNAV_SPEED_DN"] / 100, "land_m_s": p["LAND_SPEED"] / 100,
-                "rtl_alt_m": p.rtl_alt_m(), "px4": self.autopilot == "px4"}
+        return self.params.flight_rates()
 
     def set_armed(self, armed: bool, text: str) -> None:
         """Arm or disarm (with ArduPilot's STATUSTEXT); disarming ends any flight."""
@@ -403,7 +397,7 @@ class Vehicle:
         if self.cfg.permissive:
             return
         running = self._auto() and self.flight is not None and not self.flight.done
-        delay = px4.DISARM_PREFLIGHT_S if self.autopilot == "px4" else self.params["DISARM_DELAY"]
+        delay = self.params.disarm_delay_s()
         if not self.armed or self.airborne or running:
             self._ground_since = None
         elif self._ground_since is None:

@@ -4,6 +4,7 @@ strictly sequential read-back (robust to reordering), every download ACKed, home
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import pytest
@@ -15,6 +16,7 @@ from gcs.mission.items import MissionItem
 from gcs.mission.waypoints import read_waypoints
 from sitl_mock import FaultConfig, Timing
 from sitl_mock.dialect import mavlink2 as m
+from sitl_mock.params import PX4_PARAMS
 from sitl_mock.testing import FAST_TIMING, fleet, sample_mission
 
 CFG = LinkConfig(timeout_s=0.25, min_timeout_s=0.02, max_retries=8, final_ack_retries=2,
@@ -30,11 +32,24 @@ def px4_plan(tmp_path_factory):
 
 
 def test_gcs_upload_verifies_a_px4_plan_and_lists_px4s_conversions(px4_plan, capsys):
-    with fleet(5, autopilot="px4") as f:
+    man = json.loads((px4_plan / "manifest.json").read_text())
+    up = PX4_PARAMS["MPC_Z_V_AUTO_UP"][1]                        # PX4's default climb rate
+    with fleet(5, autopilot="px4", params={"MPC_Z_V_AUTO_UP": up - 1.0}) as f:
         args = ["upload", str(px4_plan)] + [a for u in f.urls for a in ("--connect", u)]
-        assert main(args) == 0
+        assert main(args) == 1                                   # the plan's timing climbs at PX4's rate
+        err = capsys.readouterr().err
+        assert all(f"sysid {s}: MPC_Z_V_AUTO_UP = {up - 1:g}, needs {up:g} (the plan's timing assumes {up:g} m/s)"
+                   in err for s in range(1, 6))
+        assert main(args + ["--set-params"]) == 0
         held = [f.vehicle(s).items[0] for s in range(1, 6)]
+        params = {s: f.call(lambda v=f.vehicle(s): {k: v.params[k] for k in ("MPC_Z_V_AUTO_UP", "GF_MAX_VER_DIST",
+                                                                              "GF_ACTION")}) for s in range(1, 6)}
     out = capsys.readouterr().out
+    assert man["mission"]["climb_rate_m_s"] == up
+    for u in man["uavs"]:            # the fence's ceiling set with the fence; Hold on a breach (PX4's default)
+        assert params[u["sysid"]] == {"MPC_Z_V_AUTO_UP": up, "GF_MAX_VER_DIST": u["fence"]["ceiling_m"],
+                                      "GF_ACTION": PX4_PARAMS["GF_ACTION"][1]}
+    assert out.count("set GF_MAX_VER_DIST 0 -> ") == 5
     assert out.count("ok: verified") == 5, out
     assert "kept as px4 stores them: NAV_TAKEOFF frame" in out and "PX4: returned in its *_INT form" in out
     assert all(len(items) > 0 and items[0].command == m.MAV_CMD_NAV_TAKEOFF for items in held)

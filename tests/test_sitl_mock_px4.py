@@ -161,3 +161,33 @@ def test_home_position_only_once_known_and_no_statustext(px4_fleet):
     g2 = RawGcs(px4_fleet(home_s=0.0).ports[0])
     assert _command(g2, m.MAV_CMD_REQUEST_MESSAGE, m.MAVLINK_MSG_ID_HOME_POSITION) == m.MAV_RESULT_ACCEPTED
     assert g2.recv({"HOME_POSITION"}).latitude == round(VehicleConfig().home[0] * 1e7)
+
+
+def _int_bits(value: float) -> int:
+    import struct
+    return struct.unpack("<i", struct.pack("<f", value))[0]
+
+
+def _float_of(n: int) -> float:
+    import struct
+    return struct.unpack("<f", struct.pack("<i", n))[0]
+
+
+def test_parameters_as_px4_serves_them_integers_bytewise_a_wrong_type_or_name_refused_with_a_statustext(px4_fleet):
+    f = px4_fleet(params={"GF_ACTION": 3})
+    g = RawGcs(f.ports[0])
+    g.send(m.MAVLink_param_request_read_message(1, 1, b"GF_ACTION", -1))
+    pv = g.recv({"PARAM_VALUE"})
+    assert pv.param_type == m.MAV_PARAM_TYPE_INT32 and _int_bits(pv.param_value) == 3 != pv.param_value
+    g.send(m.MAVLink_param_set_message(1, 1, b"GF_ACTION", 2.0, m.MAV_PARAM_TYPE_REAL32))     # not its type
+    assert g.recv({"STATUSTEXT"}).text == "[pm] param types mismatch param: GF_ACTION"
+    assert g.recv({"PARAM_VALUE"}, 0.3) is None
+    g.send(m.MAVLink_param_set_message(1, 1, b"GF_ACTION", _float_of(2), m.MAV_PARAM_TYPE_INT32))
+    assert _int_bits(g.recv({"PARAM_VALUE"}).param_value) == 2
+    g.send(m.MAVLink_param_set_message(1, 1, b"RTL_ALT", 3000.0, m.MAV_PARAM_TYPE_INT32))       # ArduPilot's name
+    assert g.recv({"STATUSTEXT"}).text == "[pm] unknown param: RTL_ALT"
+    g.send(m.MAVLink_param_set_message(1, 1, b"GF_MAX_VER_DIST", 120.5, m.MAV_PARAM_TYPE_REAL32))
+    pv = g.recv({"PARAM_VALUE"})
+    assert (pv.param_id, pv.param_value, pv.param_type) == ("GF_MAX_VER_DIST", 120.5, m.MAV_PARAM_TYPE_REAL32)
+    v = f.vehicles[0]
+    assert f.call(lambda: (v.params["GF_ACTION"], v.params["GF_MAX_VER_DIST"])) == (2.0, 120.5)

@@ -90,3 +90,22 @@ def test_the_climb_and_descent_rates_checked_are_the_manifests(tmp_path):
     found = expected(uav, {"mission": {"climb_rate_m_s": 3.0, "descent_rate_m_s": 1.5}}, defaults)
     assert [(mm.name, mm.value, mm.want) for mm in found] == [("WPNAV_SPEED_UP", 250, 300)]
     assert "the plan's timing assumes 3 m/s" in str(found[0])
+
+
+def test_a_px4_vehicle_returns_at_its_own_level_and_its_defaults_fly_a_px4_plan(tmp_path):
+    from pathlib import Path
+    from gcs.commands._params import expected_px4
+    from gcs.commands._vehicles import PlannedUav
+    from gcs.mission.items import Home, Mission, MissionItem
+    from sitl_mock.dialect import mavlink2 as m
+    from sitl_mock.params import PX4_PARAMS
+    lat, lon = -35.363261, 149.165230
+    body = [MissionItem.nav(m.MAV_CMD_NAV_TAKEOFF, lat, lon, 37.5), MissionItem.nav(m.MAV_CMD_NAV_WAYPOINT, lat + 1e-4,
+                                                                                     lon, 37.5),
+            MissionItem.cmd(m.MAV_CMD_NAV_RETURN_TO_LAUNCH)]
+    uav = PlannedUav(1, "head", Path("uav1.waypoints"),
+                     Mission.assemble(body, autopilot="px4", home=Home.from_deg(lat, lon, 584.0)))
+    defaults = {k: v for k, (_, v) in PX4_PARAMS.items()}
+    found = expected_px4(uav, {"mission": {}}, defaults)
+    assert [(mm.name, mm.value, mm.want) for mm in found] == [("RTL_RETURN_ALT", defaults["RTL_RETURN_ALT"], 37.5)]
+    assert expected_px4(uav, {"mission": {}}, {**defaults, "RTL_RETURN_ALT": 37.5}) == []

@@ -4,8 +4,8 @@ A read sends PARAM_REQUEST_READ by name and waits for the PARAM_VALUE of that na
 PARAM_SET and waits for the PARAM_VALUE the vehicle answers with (ArduPilot sends the value it now
 holds), both resent within the LinkConfig's timeouts.  ArduPilot does not answer a name it does not
 have: after the retries that is a LinkError saying so.  ArduPilot sends every value as a float
-(MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT); PX4 packs integers byte-wise into the float field
-(:func:`decode`).
+(MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT); PX4 packs integers byte-wise into the float field, both ways
+(:func:`decode`, :func:`encode`), and ignores a PARAM_SET whose type is not the parameter's.
 """
 
 from __future__ import annotations
@@ -34,13 +34,21 @@ def decode(msg, bytewise: bool) -> float:
     return float(struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0])
 
 
+def encode(value: float, kind: int, bytewise: bool) -> float:
+    """PARAM_SET's value: the number itself (ArduPilot), or, ``bytewise`` (PX4), an integer's bytes in the float."""
+    if not bytewise or kind not in _INT_TYPES:
+        return float(value)
+    fmt = _INT_TYPES[kind]
+    return struct.unpack("<f", struct.pack(fmt, int(value)).ljust(4, b"\x00"))[0]
+
+
 def _exchange(link: Link, sysid: int, name: str, send, what: str) -> float:
     cfg = link.config
     info = link.wait_heartbeat(sysid, cfg.heartbeat_timeout_s)
     bytewise = info.autopilot_name == "px4"
     with link.subscribe(sysid, ("PARAM_VALUE",)) as sub:
         for _ in range(cfg.max_retries + 1):
-            send(info.compid)
+            send(info.compid, bytewise)
             deadline = time.monotonic() + cfg.timeout_s
             while (msg := sub.get(deadline - time.monotonic())) is not None:
                 if _name(msg.param_id) == name:
@@ -51,11 +59,12 @@ def _exchange(link: Link, sysid: int, name: str, send, what: str) -> float:
 
 def read_param(link: Link, sysid: int, name: str) -> float:
     """The value of parameter ``name`` on vehicle ``sysid``; LinkError if it does not answer."""
-    return _exchange(link, sysid, name, lambda compid: link.send(
+    return _exchange(link, sysid, name, lambda compid, _: link.send(
         m.MAVLink_param_request_read_message(sysid, compid, name.encode(), -1)), "requests")
 
 
 def set_param(link: Link, sysid: int, name: str, value: float, kind: int = m.MAV_PARAM_TYPE_REAL32) -> float:
-    """Set ``name`` to ``value`` and return what the vehicle now holds (read back from its PARAM_VALUE)."""
-    return _exchange(link, sysid, name, lambda compid: link.send(
-        m.MAVLink_param_set_message(sysid, compid, name.encode(), float(value), kind)), "PARAM_SETs")
+    """Set ``name`` (of type ``kind``: PX4 refuses another) to ``value`` and return what the vehicle now holds
+    (read back from its PARAM_VALUE)."""
+    return _exchange(link, sysid, name, lambda compid, bytewise: link.send(
+        m.MAVLink_param_set_message(sysid, compid, name.encode(), encode(value, kind, bytewise), kind)), "PARAM_SETs")
