@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import Bounds, LinearConstraint, milp
 
+from ._highs import milp
 from .errors import PlanningError
 
 #: distance tolerance (m) of "within r_s": absorbs rounding of circle-intersection candidates
@@ -244,10 +244,9 @@ def _solve(problem: CoverProblem, cost: np.ndarray, rows, time_limit_s: float, w
     c_n, m = problem.sets.shape
     incid = sp.csr_matrix(problem.sets.T.astype(np.float64))            # (M, C)
     cover = sp.hstack([-incid, sp.identity(m, format="csr")], format="csr")  # y_m - Σ x_c ≤ 0
-    cons = [LinearConstraint(cover, -np.inf, 0.0)] + rows
+    cons = [(cover, -np.inf, 0.0)] + rows
     integrality = np.ones(c_n + m)   # y binary too: continuous y made HiGHS 1.8 print a debug line
-    res = milp(cost, constraints=cons, integrality=integrality, bounds=Bounds(0.0, 1.0),
-               options={"time_limit": float(time_limit_s), "presolve": True})
+    res = milp(cost, cons, integrality, 0.0, 1.0, time_limit_s)
     if res.status == 2:
         return None
     if res.status != 0 or res.x is None:
@@ -265,7 +264,7 @@ def exact_max_cover(problem: CoverProblem, n: int, time_limit_s: float) -> np.nd
         return np.zeros(0, np.int64)
     eps = 1.0 / (n + 1)
     cost = np.concatenate([np.full(c_n, eps), -np.ones(m)])
-    budget = LinearConstraint(sp.csr_matrix(np.concatenate([np.ones(c_n), np.zeros(m)])[None, :]), -np.inf, n)
+    budget = (sp.csr_matrix(np.concatenate([np.ones(c_n), np.zeros(m)])[None, :]), -np.inf, n)
     return _solve(problem, cost, [budget], time_limit_s, "maximum-coverage")
 
 
@@ -283,5 +282,5 @@ def exact_fewest(problem: CoverProblem, need: int, n_max: int, time_limit_s: flo
     cost = np.concatenate([np.ones(c_n), -np.full(m, 1.0 / (m + 1))])
     row = sp.csr_matrix(np.vstack([np.concatenate([np.ones(c_n), np.zeros(m)]),
                                    np.concatenate([np.zeros(c_n), np.ones(m)])]))
-    return _solve(problem, cost, [LinearConstraint(row, [-np.inf, need], [n_max, np.inf])],
+    return _solve(problem, cost, [(row, [-np.inf, need], [n_max, np.inf])],
                   time_limit_s, "set-cover")

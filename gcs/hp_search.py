@@ -33,7 +33,8 @@ from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import Bounds, LinearConstraint, milp
+
+from ._highs import milp
 
 #: largest integer programme attempted (incidences of the reduced coverage matrix)
 MILP_NONZEROS = 400_000
@@ -312,10 +313,9 @@ def milp_fewest(a: sp.csr_matrix, need: int, n_max: int, seconds: float):
     cover = sp.hstack([-a.T.tocsr(), sp.identity(m, format="csr")], format="csr")
     row = sp.csr_matrix(np.vstack([np.concatenate([np.ones(c_n), np.zeros(m)]),
                                    np.concatenate([np.zeros(c_n), np.ones(m)])]))
-    cons = [LinearConstraint(cover, -np.inf, 0.0), LinearConstraint(row, [-np.inf, need], [n_max, np.inf])]
-    res = milp(cost, constraints=cons, integrality=np.ones(c_n + m), bounds=Bounds(0.0, 1.0),
-               options={"time_limit": max(float(seconds), 0.05), "presolve": True})
-    dual = getattr(res, "mip_dual_bound", None)
+    cons = [(cover, -np.inf, 0.0), (row, [-np.inf, need], [n_max, np.inf])]
+    res = milp(cost, cons, np.ones(c_n + m), 0.0, 1.0, max(float(seconds), 0.05))
+    dual = res.mip_dual_bound
     # objective = HPs − served/(M+1) with served ≥ need: HPs ≥ dual bound + need/(M+1)
     dual = -np.inf if dual is None or not np.isfinite(dual) else float(dual) + need / (m + 1)
     if res.status == 2:                     # infeasible: no cover of need GUs with ≤ n_max HPs

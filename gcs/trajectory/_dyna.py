@@ -18,17 +18,17 @@ environment's, read only in :func:`_env_step`, for the move the agent actually m
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ._jit import kernel
 
 LINE_SCALE = 1 << 20     # tie key = Manhattan · 2^20 + round(1000 · distance to the start–goal line)
 
 
-@njit(cache=True)
+@kernel
 def _coords(s, ny, nz):
     return s // (ny * nz), (s // nz) % ny, s % nz
 
 
-@njit(cache=True)
+@kernel
 def _nbr(s, a, nx, ny, nz):
     """The cube move ``a`` would reach from s (action order of mdp.ACTIONS), −1 outside the box."""
     i, j, k = _coords(s, ny, nz)
@@ -45,7 +45,7 @@ def _nbr(s, a, nx, ny, nz):
     return s - 1 if k > 0 else -1
 
 
-@njit(cache=True)
+@kernel
 def _env_step(blocked, s, a, nx, ny, nz):
     """The environment: the cube reached, or −1 on a collision (the agent stays)."""
     t = _nbr(s, a, nx, ny, nz)
@@ -54,7 +54,7 @@ def _env_step(blocked, s, a, nx, ny, nz):
     return t
 
 
-@njit(cache=True)
+@kernel
 def _phi(s, goal, ny, nz, pot, gamma, step_r, goal_r):
     """Φ(s) = V_h(s) (see qlearning.potential) for the obstacle-blind h of ``pot``."""
     if pot == 0 or s == goal:
@@ -70,7 +70,7 @@ def _phi(s, goal, ny, nz, pot, gamma, step_r, goal_r):
     return run + goal_r * g_pow
 
 
-@njit(cache=True)
+@kernel
 def _ensure(q, qinit, s, goal, nx, ny, nz, pot, gamma, step_r, goal_r, coll_r):
     """Give cube s its optimistic Q₀ the first time it is read."""
     if qinit[s]:
@@ -89,7 +89,7 @@ def _ensure(q, qinit, s, goal, nx, ny, nz, pot, gamma, step_r, goal_r, coll_r):
             q[s, a] = step_r + gamma * _phi(t, goal, ny, nz, pot, gamma, step_r, goal_r)
 
 
-@njit(cache=True)
+@kernel
 def tie_key(t, start, goal, ny, nz):
     """Tie-break key of cube t: Manhattan steps to the HP, then nearness to the start–goal line."""
     i, j, k = _coords(t, ny, nz)
@@ -107,7 +107,7 @@ def tie_key(t, start, goal, ny, nz):
 # The tuple ``p`` passed around the kernels: (goal, nx, ny, nz, pot, gamma, step_r, goal_r, coll_r).
 
 
-@njit(cache=True)
+@kernel
 def _v(q, qinit, s, p):
     _ensure(q, qinit, s, p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8])
     m = q[s, 0]
@@ -117,7 +117,7 @@ def _v(q, qinit, s, p):
     return m
 
 
-@njit(cache=True)
+@kernel
 def _model_target(q, qinit, known_blocked, s, a, p):
     """Backup target of (s, a) on the learnt model (untried moves modelled as free)."""
     goal, nx, ny, nz, gamma, step_r, goal_r, coll_r = p[0], p[1], p[2], p[3], p[5], p[6], p[7], p[8]
@@ -129,7 +129,7 @@ def _model_target(q, qinit, known_blocked, s, a, p):
     return step_r + gamma * _v(q, qinit, t, p)
 
 
-@njit(cache=True)
+@kernel
 def _choose(q, qinit, s, start, p, tol, heuristic_ties, randomise):
     """Greedy action at s: max Q within tol; ties by the would-be next cube's key, then random or lowest."""
     goal, nx, ny, nz = p[0], p[1], p[2], p[3]
@@ -154,7 +154,7 @@ def _choose(q, qinit, s, start, p, tol, heuristic_ties, randomise):
     return chosen
 
 
-@njit(cache=True)
+@kernel
 def _heap_push(heap, hpos, hprio, size, s, prio):
     """Insert s, or raise its priority if queued (indexed max-heap); returns the new size."""
     i = hpos[s]
@@ -180,7 +180,7 @@ def _heap_push(heap, hpos, hprio, size, s, prio):
     return size
 
 
-@njit(cache=True)
+@kernel
 def _heap_pop(heap, hpos, hprio, size):
     """Remove the top; returns (state, new size)."""
     s = heap[0]
@@ -207,7 +207,7 @@ def _heap_pop(heap, hpos, hprio, size):
     return s, size
 
 
-@njit(cache=True)
+@kernel
 def _push_around(known_blocked, u, prio, theta, p, heap, hpos, hprio, size):
     """Queue the free-modelled neighbours of u (its predecessors: moves are reversible)."""
     if prio > theta:
@@ -218,7 +218,7 @@ def _push_around(known_blocked, u, prio, theta, p, heap, hpos, hprio, size):
     return size
 
 
-@njit(cache=True)
+@kernel
 def _sweep(q, qinit, known_blocked, p, theta, budget, heap, hpos, hprio, size):
     """Prioritised sweeping on the learnt model until the queue empties or ``budget`` backups;
     returns (backups done, queue size)."""
@@ -233,7 +233,7 @@ def _sweep(q, qinit, known_blocked, p, theta, budget, heap, hpos, hprio, size):
     return done, size
 
 
-@njit(cache=True)
+@kernel
 def train_dyna(q, qinit, blocked, p, start, alpha, eps, seeds, ep0, ep1, max_steps, tol, heuristic_ties,
                budget, theta, known_blocked, seen, heap, hpos, hprio, hsize, buf_s, steps_out):
     """Episodes ep0..ep1−1 of QLUTP*; returns the number of Q updates (real + planning backups).
@@ -287,7 +287,7 @@ def train_dyna(q, qinit, blocked, p, start, alpha, eps, seeds, ep0, ep1, max_ste
     return updates
 
 
-@njit(cache=True)
+@kernel
 def rollout_dyna(q, qinit, blocked, p, start, tol, heuristic_ties, cap, path_out):
     """Follow the greedy policy (deterministic ties) from start in the environment.
 
@@ -315,7 +315,7 @@ def rollout_dyna(q, qinit, blocked, p, start, tol, heuristic_ties, cap, path_out
     return n, s == goal, False
 
 
-@njit(cache=True)
+@kernel
 def bfs_steps(blocked, nx, ny, nz, source, target):
     """The referee's exact 6-connected distance source → target on the free cubes (−1: unreachable).
     Never given to the learner; it only reports the optimum and refuses impossible legs."""

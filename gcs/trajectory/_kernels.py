@@ -10,14 +10,14 @@ depend on how episodes are split into calls.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from ._jit import kernel
 
 TIE_RANDOM = 0     # ties of max Q broken uniformly at random (lowest index in a rollout)
 TIE_HEURISTIC = 1  # ties broken towards the smallest heuristic distance h(s') of the next cube,
 #                    then the lowest action index (no randomness)
 
 
-@njit(cache=True)
+@kernel
 def bfs_distance(nxt, source):
     """Steps from ``source`` to every state on the 6-connected free graph (−1: unreachable)."""
     n = nxt.shape[0]
@@ -38,7 +38,7 @@ def bfs_distance(nxt, source):
     return dist
 
 
-@njit(cache=True)
+@kernel
 def _choose(Q, nxt, tie_h, s, tol, tie_mode, randomise):
     """Greedy action at s: max Q within tol; ties by h(s') (mode 1), then random or lowest index."""
     na = Q.shape[1]
@@ -67,7 +67,7 @@ def _choose(Q, nxt, tie_h, s, tol, tie_mode, randomise):
     return chosen
 
 
-@njit(cache=True)
+@kernel
 def _update(Q, nxt, phi, s, a, goal, step_r, goal_r, coll_r, alpha, gamma):
     """One Q-learning update, eq. (20)-(21), with shaping F = γΦ(s′) − Φ(s); returns s′."""
     t = nxt[s, a]
@@ -90,7 +90,7 @@ def _update(Q, nxt, phi, s, a, goal, step_r, goal_r, coll_r, alpha, gamma):
     return t
 
 
-@njit(cache=True)
+@kernel
 def train_episodes(Q, nxt, phi, tie_h, start, goal, step_r, goal_r, coll_r, alpha, gamma,
                    eps, seeds, ep0, ep1, max_steps, tol, tie_mode, lookahead, replay, buf_s, buf_a, steps_out):
     """Episodes ep0..ep1−1 of Algorithm 2 (ε-greedy Q-learning); returns the number of Q updates.
@@ -141,7 +141,7 @@ def train_episodes(Q, nxt, phi, tie_h, start, goal, step_r, goal_r, coll_r, alph
     return updates
 
 
-@njit(cache=True)
+@kernel
 def greedy_rollout(Q, nxt, nbr, tie_h, start, goal, tol, tie_mode, cap, path_out):
     """Follow the greedy policy (no exploration, deterministic ties) from start.
 

@@ -18,13 +18,15 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
+from .._scipy_parts import dijkstra_function
 from ..errors import UnreachableError
 
 QUAD_SEGS = 4                  # arc chords per quarter circle of the zones (few vertices, small excess)
 _CIRCUMSCRIBE = 1.0 / math.cos(3.0 * math.pi / (8 * QUAD_SEGS))   # see gcs.grid._dilate
 _SHRINK_M = 1e-3               # a segment may run along a zone's edge: test against the zone shrunk by this
+
+dijkstra = dijkstra_function()   # scipy.sparse.csgraph.dijkstra, without csgraph's linalg imports
 
 
 def exact_clearance_zones(footprints, grow_m: float, margin_m: float = 0.05) -> list:

@@ -29,8 +29,8 @@ from typing import Sequence
 
 import numpy as np
 from scipy.sparse import csr_array
-from scipy.sparse.csgraph import dijkstra
 
+from .._scipy_parts import dijkstra_function
 from ..errors import UnreachableError
 from ..grid import Grid
 
@@ -39,6 +39,8 @@ __all__ = ["CubeGraph", "cube_graph", "distances_from", "shortest_path", "pairwi
 
 #: the six axis moves in the tie-break order: +x (east), −x, +y (north), −y, +z (up), −z
 OFFSETS_6 = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)], dtype=np.int64)
+
+dijkstra = dijkstra_function()   # scipy.sparse.csgraph.dijkstra, without csgraph's linalg imports
 
 
 def _offsets_26() -> np.ndarray:
