@@ -19,7 +19,7 @@ from pyproj import Geod
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import gcs.plan  # noqa: E402
+import gcs.flights  # noqa: E402
 from gcs.cli import main  # noqa: E402
 from gcs.commands._vehicles import read_plan_uavs  # noqa: E402
 from gcs.mission.timing import unsynchronised  # noqa: E402
@@ -45,8 +45,8 @@ def main_() -> None:
         for synced in (False, True):
             for autopilot in ("ardupilot", "px4"):
                 out = Path(tmp) / f"{autopilot}-{synced}"
-                patch = (mock.patch.object(gcs.plan, "synchronise", unsynchronised) if not synced
-                         else mock.patch.object(gcs.plan, "synchronise", gcs.plan.synchronise))
+                patch = (mock.patch.object(gcs.flights, "synchronise", unsynchronised) if not synced
+                         else mock.patch.object(gcs.flights, "synchronise", gcs.flights.synchronise))
                 with patch:
                     assert main(["plan", "--quiet", "--area", "examples/paper_site.geojson", "--autopilot",
                                  autopilot, "--out", str(out)]) == 0

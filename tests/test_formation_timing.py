@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pyproj import Geod
 
-import gcs.plan
+import gcs.flights
 from gcs.cli import main
 from gcs.commands._vehicles import read_plan_uavs
 from gcs.mission.items import Home, MissionItem
@@ -56,7 +56,7 @@ def test_stacked_levels_keep_every_tail_within_r_ij_at_all_times_in_a_mock_fligh
 
 
 def test_without_the_timing_pass_the_lower_levels_run_ahead_and_break_c3(tmp_path, monkeypatch):
-    monkeypatch.setattr(gcs.plan, "synchronise", unsynchronised)
+    monkeypatch.setattr(gcs.flights, "synchronise", unsynchronised)
     d = _plan(tmp_path, "px4")
     ap, uavs = read_plan_uavs(d)
     assert not any(it.command == m.MAV_CMD_NAV_DELAY for u in uavs for it in u.mission.items)
