@@ -168,16 +168,21 @@ def fly_sorties(site, cfg, template, autopilot, formation, world, groups, routes
 
 
 def fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, routes, dep, spots=None):
+    """:func:`fly_sorties` from the launch row ``spots`` when given (the exact-geometry flight), checked all
+    the same: its separation first (the commonest refusal there, and the cheapest), then the spots."""
     hps = [tuple(g[v - 1] - 1 for v in r.order[1:]) for g, r in zip(groups, routes)]
     flown = [hover_tracks(r.polyline_m, r.hp_vertex, formation, dep.offsets_m[list(h)]) for r, h in zip(routes, hps)]
     whole = np.vstack([routes[0].polyline_m] + [r.polyline_m[1:] for r in routes[1:]])   # every tour starts and
     tracks = [np.vstack([f[0][u] for f in flown]) for u in range(formation.size)]      # ends at the home cube
-    accept = _spot_ok(site, world, formation, tracks, cfg.grid.clearance_m, cruise_band(cfg))
-    if spots is not None:                      # given (the exact-geometry flight): checked all the same
-        why = accept(spots)
+    where = [f"sortie {k + 1} of {len(routes)}: " if len(routes) > 1 else "" for k in range(len(routes))]
+    level = [None] * len(routes)
+    if spots is not None:
+        level = [_level_paths(site, formation, spots, r.polyline_m, f[0], w) for r, f, w in zip(routes, flown, where)]
+        why = _spot_ok(site, world, formation, tracks, cfg.grid.clearance_m, cruise_band(cfg))(spots)
         if why:
             raise SafetyError(f"launch spots: {why}")
     else:
+        accept = _spot_ok(site, world, formation, tracks, cfg.grid.clearance_m, cruise_band(cfg))
         try:
             spots = _launch_row(cfg, formation, whole, accept, tracks)
         except SafetyError as exc:
@@ -186,14 +191,7 @@ def fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, rou
     sorties = []
     exclusions = exclusion_rings(site)
     for k, (group, route, (tracks, loiter)) in enumerate(zip(groups, routes, flown)):
-        where = f"sortie {k + 1} of {len(routes)}: " if len(routes) > 1 else ""
-        track = route.polyline_m
-        try:
-            _check_a2a_at_launch(formation, spots, track)
-            paths = grounded(swarm_paths(track, formation, spots, tracks=tracks), spot_ground_m(site, spots))
-            sep = check_separation(paths, formation)
-        except SafetyError as exc:
-            raise LevelSafetyError(where + str(exc)) from None
+        paths, sep = level[k] or _level_paths(site, formation, spots, route.polyline_m, tracks, where[k])
         try:
             rtl, rtl_note = False, ""
             if template.return_mode == "rtl" and site.terrain is None:
@@ -215,14 +213,24 @@ def fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, rou
             missions = tuple(with_fence(mission, fences[u], site.frame) for u, mission in enumerate(timed))
             tolerance = launch_tolerance_m(site, formation, paths, cfg.grid.clearance_m, cfg.fence.margin_m)
         except EnduranceError as exc:
-            err = EnduranceError(where + str(exc), exc.excess_s)
+            err = EnduranceError(where[k] + str(exc), exc.excess_s)
             err.sortie = k
             raise err from None
         except SafetyError as exc:
-            raise SafetyError(where + str(exc)) from None
+            raise SafetyError(where[k] + str(exc)) from None
         sorties.append(Sortie(hps[k], route, tuple(paths), sep, missions, rtl_note, tuple(tracks), tuple(loiter),
                               fences, tolerance))
     return spots, tuple(sorties)
+
+
+def _level_paths(site, formation, spots, track, tracks, where: str):
+    """One sortie's whole flights from ``spots`` with C3 at launch and the separation checked: (paths, separation)."""
+    try:
+        _check_a2a_at_launch(formation, spots, track)
+        paths = grounded(swarm_paths(track, formation, spots, tracks=tracks), spot_ground_m(site, spots))
+        return paths, check_separation(paths, formation)
+    except SafetyError as exc:
+        raise LevelSafetyError(where + str(exc)) from None
 
 
 def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tracks,

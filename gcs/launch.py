@@ -29,7 +29,7 @@ import shapely
 
 from .config import ARDUPILOT_FENCE_MARGIN_M
 from .site import Site
-from .swarm import Formation, min_path_separation_m
+from .swarm import Formation, segment_distance_m
 
 #: points of a whole flight that a vehicle off its spot displaces: ground, column top, first slot point
 DISPLACED_POINTS = 3
@@ -47,24 +47,28 @@ def _clearance_slack(site: Site, part: np.ndarray, clearance_m: float) -> float:
         low = min(p[2], q[2])
         shapes = [z.footprint for z in site.nofly] + [o.footprint for o in site.obstacles
                                                        if o.height_m + clearance_m > low]
-        for s in shapes:
-            slack = min(slack, float(shapely.distance(seg, s)) - clearance_m)
+        if shapes:
+            slack = min(slack, float(np.min(shapely.distance(seg, np.array(shapes, dtype=object)) - clearance_m)))
     return slack
 
 
-def _segments(p: np.ndarray) -> list[np.ndarray]:
-    return [p[:1]] if len(p) == 1 else [p[k:k + 2] for k in range(len(p) - 1)]
+def _segment_ends(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return (p, p) if len(p) == 1 else (p[:-1], p[1:])
 
 
 def _pair_distance_m(part: np.ndarray, other: np.ndarray, sep_m: float) -> float:
     """Least 3D distance between segments of ``part`` and ``other`` whose altitude ranges overlap within sep_m."""
-    best = math.inf
-    for s in _segments(part):
-        for t in _segments(other):
-            gap = max(t[:, 2].min() - s[:, 2].max(), s[:, 2].min() - t[:, 2].max(), 0.0)
-            if gap < sep_m:
-                best = min(best, min_path_separation_m([s, t]).distance_m)
-    return best
+    (p1, q1), (p2, q2) = _segment_ends(part), _segment_ends(other)
+    p1, q1, p2, q2 = p1[:, None], q1[:, None], p2[None], q2[None]
+    low1, high1 = np.minimum(p1[..., 2], q1[..., 2]), np.maximum(p1[..., 2], q1[..., 2])
+    low2, high2 = np.minimum(p2[..., 2], q2[..., 2]), np.maximum(p2[..., 2], q2[..., 2])
+    gap = np.maximum(np.maximum(low2 - high1, low1 - high2), 0.0)
+    near = gap < sep_m
+    if not near.any():
+        return math.inf
+    shape = np.broadcast_shapes(p1.shape, p2.shape)
+    pick = [np.broadcast_to(x, shape)[near] for x in (p1, q1, p2, q2)]
+    return float(segment_distance_m(*pick).min())
 
 
 def launch_tolerance_m(site: Site, formation: Formation, paths: Sequence[np.ndarray], clearance_m: float,

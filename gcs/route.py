@@ -154,21 +154,16 @@ _MAX_TRIES = 90
 
 def _cut_candidates(tour, spots, z: float, formation, k0: int) -> list:
     """Candidate flights of one tour from the head's spot: its track cut at every pair of distances."""
-    from .trajectory.flown import cut_tour
+    from .trajectory.flown import tour_cuts
     out = []
-    for a in _CUTS_M:
-        for b in _CUTS_M:
-            cut = cut_tour(tour, spots[0], a, b)
-            if cut is None:
-                continue
-            track, hp_vertex = cut
-            head = np.vstack([[*spots[0], z], track, [*spots[0], z]])
-            head_m = float(np.linalg.norm(np.diff(head[:, :2], axis=0), axis=1).sum())
-            tails_m = sum(float(np.hypot(*(spots[u] - track[0, :2] - formation.offsets_m[u, :2])) +
-                                np.hypot(*(spots[u] - track[-1, :2] - formation.offsets_m[u, :2])))
-                          for u in range(formation.size))
-            out.append((round(head_m / tour.length_m, 4), tails_m, k0 + len(out), tour.order, track, hp_vertex,
-                        spots))
+    spots_xy, slots = np.asarray(spots, dtype=float), formation.offsets_m[:, :2]
+    for track, hp_vertex in tour_cuts(tour, _CUTS_M, _CUTS_M).values():     # start outer, end inner
+        head = np.vstack([[*spots[0], z], track, [*spots[0], z]])
+        head_m = float(np.linalg.norm(np.diff(head[:, :2], axis=0), axis=1).sum())
+        out_m = np.hypot(*(spots_xy - track[0, :2] - slots).T)      # every UAV's transits to and from its slot
+        back_m = np.hypot(*(spots_xy - track[-1, :2] - slots).T)
+        tails_m = sum(float(o) + float(r) for o, r in zip(out_m, back_m))
+        out.append((round(head_m / tour.length_m, 4), tails_m, k0 + len(out), tour.order, track, hp_vertex, spots))
     return out
 
 

@@ -310,22 +310,19 @@ def best_launch_bearing_deg(formation: Formation, swarm_cfg: SwarmConfig, head_t
     shifted head track.
     """
     tracks = tracks_for(head_track, formation) if tracks is None else list(tracks)
-    up = formation.offsets_m[:, 2]
-    pairs = [(i, j) for i in range(formation.size) for j in range(formation.size) if up[j] > up[i]]
+    bearings = [float(b) % 360.0 for b in candidates_deg]
+    rows = [_row(formation, swarm_cfg, b) for b in bearings]
+    scores = _column_scores(formation, rows, tracks)
     best, best_score = None, -np.inf
     refusals: dict[str, list[float]] = {}
-    for b in candidates_deg:
-        spots = _row(formation, swarm_cfg, float(b) % 360.0)
+    for b, spots, score in zip(bearings, rows, scores):
+        if not score > best_score + _TOL_M:     # cannot become the best, refused or not: accept is not asked
+            continue
         why = accept(spots) if accept is not None else None
         if why:
-            refusals.setdefault(why, []).append(float(b) % 360.0)
+            refusals.setdefault(why, []).append(b)
             continue
-        score = np.inf
-        for i, j in pairs:
-            col = np.array([[*spots[j], 0.0], [*spots[j], tracks[j][:, 2].max()]])
-            score = min(score, min_path_separation_m([tracks[i], col]).distance_m)
-        if score > best_score + _TOL_M:
-            best, best_score = float(b) % 360.0, score
+        best, best_score = b, score
     if best is None:
         common = sorted(refusals.items(), key=lambda kv: (-len(kv[1]), kv[1][0]))[:3]
         causes = "; ".join(f"{len(bs)} bearing{'s' if len(bs) > 1 else ''} (e.g. {bs[0]:g}°): {why}"
@@ -333,6 +330,28 @@ def best_launch_bearing_deg(formation: Formation, swarm_cfg: SwarmConfig, head_t
         raise SafetyError(f"launch row: every candidate bearing was refused — {causes}: "
                           "give swarm.launch_spots_m or swarm.launch_bearing_deg")
     return best
+
+
+def _column_scores(formation: Formation, rows: Sequence[np.ndarray], tracks: Sequence[np.ndarray]) -> np.ndarray:
+    """Score of every launch row (:func:`best_launch_bearing_deg`): the least 3D distance between the
+    climb column of any UAV and the track of any UAV on a lower level (inf without such pairs)."""
+    up = formation.offsets_m[:, 2]
+    pairs = [(i, j) for i in range(formation.size) for j in range(formation.size) if up[j] > up[i]]
+    spots = np.asarray(rows, dtype=float).reshape(len(rows), formation.size, 2)
+    parts = []
+    for i, j in pairs:
+        p, q = _segments(_as_path(tracks[i], f"path {i}"))
+        top = float(tracks[j][:, 2].max())
+        n, b = len(p), len(rows)
+        foot = np.column_stack([spots[:, j], np.zeros(b)])
+        head = np.column_stack([spots[:, j], np.full(b, top)])
+        parts.append((np.tile(p, (b, 1)), np.tile(q, (b, 1)), np.repeat(foot, n, axis=0), np.repeat(head, n, axis=0),
+                      np.repeat(np.arange(b), n)))
+    scores = np.full(len(rows), np.inf)
+    if parts:
+        p1, q1, p2, q2, row = (np.concatenate(x) for x in zip(*parts))
+        np.minimum.at(scores, row, _seg_seg(p1, q1, p2, q2)[0])
+    return scores
 
 
 def swarm_paths(head_track: np.ndarray, formation: Formation, spots: np.ndarray,
@@ -383,43 +402,88 @@ def _seg_seg(p1, q1, p2, q2):
     t = np.where(~pa & ~pe, 0.0, t)
     c1 = p1 + s[..., None] * d1
     c2 = p2 + t[..., None] * d2
-    return np.linalg.norm(c1 - c2, axis=-1), c1, c2
+    dist = np.linalg.norm(c1 - c2, axis=-1)
+    parallel = pa & pe & ~general
+    if np.any(parallel):
+        dist, c1, c2 = _parallel_pairs(p1, q1, p2, q2, dist, c1, c2, parallel)
+    return dist, c1, c2
+
+
+def _parallel_pairs(p1, q1, p2, q2, dist, c1, c2, parallel):
+    """Closest points of (nearly) parallel segment pairs, where :func:`_seg_seg` takes s = 0: the least
+    distance of two parallel segments is reached at an end of one of them, so the best of that guess and
+    the four ends against the other segment (a nearly parallel pair may meet at its far end; the guess
+    stays unless an end is more than 1e-9 m closer)."""
+    p1, q1, p2, q2 = (np.broadcast_to(x, dist.shape + (3,))[parallel] for x in (p1, q1, p2, q2))
+    best, b1, b2 = dist[parallel], c1[parallel], c2[parallel]
+    for end, (p, q), first in ((p1, (p2, q2), True), (q1, (p2, q2), True), (p2, (p1, q1), False),
+                               (q2, (p1, q1), False)):
+        v = q - p
+        t = np.clip(np.einsum("...k,...k", end - p, v) / np.einsum("...k,...k", v, v), 0.0, 1.0)
+        on = p + t[..., None] * v
+        d = np.linalg.norm(end - on, axis=-1)
+        better = d < best - 1e-9
+        best = np.where(better, d, best)
+        b1 = np.where(better[..., None], end if first else on, b1)
+        b2 = np.where(better[..., None], on if first else end, b2)
+    dist, c1, c2 = dist.copy(), c1.copy(), c2.copy()
+    dist[parallel], c1[parallel], c2[parallel] = best, b1, b2
+    return dist, c1, c2
+
+
+def segment_distance_m(p1, q1, p2, q2) -> np.ndarray:
+    """Least 3D distance (m) of every segment pair [p1, q1] × [p2, q2] (broadcast arrays (..., 3))."""
+    return _seg_seg(np.asarray(p1, dtype=float), np.asarray(q1, dtype=float),
+                    np.asarray(p2, dtype=float), np.asarray(q2, dtype=float))[0]
 
 
 def _segments(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (p, p) if len(p) == 1 else (p[:-1], p[1:])
 
 
-def _polyline_pair(a: np.ndarray, b: np.ndarray, chunk_pairs: int = 1 << 18):
-    """Exact least distance between two polylines and the two closest points."""
-    pa, qa = _segments(a)
-    pb, qb = _segments(b)
-    rows = max(1, chunk_pairs // len(pb))
-    best = (np.inf, None, None)
-    for lo in range(0, len(pa), rows):
-        d, c1, c2 = _seg_seg(pa[lo:lo + rows, None, :], qa[lo:lo + rows, None, :], pb[None], qb[None])
-        m = np.unravel_index(np.argmin(d), d.shape)
-        if d[m] < best[0]:
-            best = (float(d[m]), c1[m], c2[m])
-    return best
+def _near_pairs(p: np.ndarray, q: np.ndarray, own: np.ndarray, chunk_pairs: int) -> tuple[np.ndarray, np.ndarray]:
+    """Segment pairs (a, b) of different paths (own[a] < own[b]) that may be the closest: the gap between
+    their bounding boxes is at most an upper bound of the least distance (that between two segment
+    starts), with room for rounding.  Sorted by (own[a], own[b], a, b), the order of a pair-by-pair scan."""
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    rows = max(1, chunk_pairs // len(p))
+    bound, kept = math.inf, []
+    for r in range(0, len(p), rows):
+        sl = slice(r, r + rows)
+        other = own[sl, None] < own[None, :]
+        gap = np.maximum(np.maximum(lo[sl, None, :] - hi[None], lo[None] - hi[sl, None, :]), 0.0)
+        low = np.where(other, np.sqrt(np.einsum("...k,...k", gap, gap)), np.inf)
+        ends = p[sl, None, :] - p[None]
+        bound = min(bound, float(np.where(other, np.sqrt(np.einsum("...k,...k", ends, ends)), np.inf).min()))
+        a, b = np.nonzero(low <= bound * (1.0 + 1e-9) + 1e-6)
+        kept.append((a + r, b, low[a, b]))
+    a = np.concatenate([k[0] for k in kept])
+    b = np.concatenate([k[1] for k in kept])
+    keep = np.concatenate([k[2] for k in kept]) <= bound * (1.0 + 1e-9) + 1e-6
+    a, b = a[keep], b[keep]
+    order = np.lexsort((b, a, own[b], own[a]))
+    return a[order], b[order]
 
 
-def min_path_separation_m(paths: Sequence[np.ndarray]) -> PathSeparation:
+def min_path_separation_m(paths: Sequence[np.ndarray], chunk_pairs: int = 1 << 18) -> PathSeparation:
     """Exact minimum 3D distance (m) between any two of the polylines ``paths`` ((N_i, 3) each).
 
-    Segment–segment distances vectorised over all segment pairs of every pair
-    of paths; a one-point path is a point.  Returns (distance, i, j, where)
-    with ``where`` the closest points on path i and path j (2, 3); fewer than
-    two paths give (inf, -1, -1, NaNs).
+    Segment–segment distances (:func:`_seg_seg`) over every pair of segments of two different paths
+    whose bounding boxes come close enough to hold the minimum (the others cannot); a one-point path
+    is a point.  Returns (distance, i, j, where) with ``where`` the closest points on path i and
+    path j (2, 3), the first such pair (i, j) on a tie; fewer than two paths give (inf, -1, -1, NaNs).
     """
     ps = [_as_path(p, f"path {k}") for k, p in enumerate(paths)]
-    best = PathSeparation(math.inf, -1, -1, np.full((2, 3), np.nan))
-    for i in range(len(ps)):
-        for j in range(i + 1, len(ps)):
-            d, c1, c2 = _polyline_pair(ps[i], ps[j])
-            if d < best.distance_m:
-                best = PathSeparation(d, i, j, np.array([c1, c2]))
-    return best
+    if len(ps) < 2:
+        return PathSeparation(math.inf, -1, -1, np.full((2, 3), np.nan))
+    segs = [_segments(p) for p in ps]
+    p = np.vstack([s[0] for s in segs])
+    q = np.vstack([s[1] for s in segs])
+    own = np.repeat(np.arange(len(ps)), [len(s[0]) for s in segs])
+    a, b = _near_pairs(p, q, own, chunk_pairs)
+    d, c1, c2 = _seg_seg(p[a], q[a], p[b], q[b])
+    m = int(np.argmin(d))
+    return PathSeparation(float(d[m]), int(own[a[m]]), int(own[b[m]]), np.array([c1[m], c2[m]]))
 
 
 def check_separation(paths: Sequence[np.ndarray], formation: Formation) -> float:

@@ -18,6 +18,8 @@ the check of every improved segment (with separation, by ``gcs.plan``).
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -99,32 +101,59 @@ def cut_tour(tour: FlownTour, launch_m, start_m: float, end_m: float):
     """The cruise track of ``tour`` without its first ``start_m`` and last ``end_m`` metres (joined by
     the transits from and to the launch spot, which then run along the tour's first and last
     segments): (track, hp_vertex), or None when a cut would pass an HP or a segment's end."""
+    return tour_cuts(tour, (start_m,), (end_m,)).get((0, 0))
+
+
+def tour_cuts(tour: FlownTour, starts_m, ends_m) -> dict:
+    """Every cut of :func:`cut_tour` for the starts × ends, sharing the tour's arc lengths:
+    {(index in starts, index in ends): (track, hp_vertex)} for those that are not None."""
     xy = np.asarray(tour.track_m[:, :2])
     z = float(tour.track_m[0, 2])
-    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
+    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
+    s = np.r_[0.0, np.cumsum(seg)]
+    short = np.r_[0, np.cumsum(seg <= 2e-6)]      # segments too short to be kept without a look
+    hps = sorted(set(tour.hp_vertex))
     hp_s = s[list(tour.hp_vertex)]
-    a, b = float(start_m), float(s[-1] - end_m)
-    if len(hp_s) and (a > hp_s.min() - 1.0 or b < hp_s.max() + 1.0):
-        return None
-    if a > s[1] + 1e-9 or b < s[-2] - 1e-9:      # the transits run along the tour's first and last segments
-        return None
+    arc = s.tolist()
 
     def at(d: float) -> np.ndarray:
-        k = int(np.clip(np.searchsorted(s, d, side="right") - 1, 0, len(s) - 2))
+        k = min(max(bisect.bisect_right(arc, d) - 1, 0), len(s) - 2)
         t = (d - s[k]) / max(s[k + 1] - s[k], 1e-12)
         return xy[k] + t * (xy[k + 1] - xy[k])
 
-    hps = set(tour.hp_vertex)
-    pts, hp_vertex = [at(a)], []
-    for k in range(len(xy)):
-        if a < s[k] < b:
-            if np.linalg.norm(xy[k] - pts[-1]) > 1e-6:
-                pts.append(xy[k])
-            if k in hps:
-                hp_vertex.append(len(pts) - 1)
-    end = at(b)
-    if np.linalg.norm(end - pts[-1]) > 1e-6:
-        pts.append(end)
-    track = np.column_stack([np.asarray(pts), np.full(len(pts), z)])
+    out = {}
+    for i, start in enumerate(starts_m):
+        for j, end_m in enumerate(ends_m):
+            a, b = float(start), float(s[-1] - end_m)
+            if len(hp_s) and (a > hp_s.min() - 1.0 or b < hp_s.max() + 1.0):
+                continue
+            if a > s[1] + 1e-9 or b < s[-2] - 1e-9:   # the transits run along the tour's first and last segments
+                continue
+            lo, hi = bisect.bisect_right(arc, a), bisect.bisect_left(arc, b)   # the vertices with a < s < b
+            first, last = at(a), at(b)
+            ends = (xy[lo] - first, last - xy[hi - 1]) if hi > lo else (last - first,)
+            if (hi == lo or short[hi - 1] == short[lo]) and all(math.hypot(*e) > 2e-6 for e in ends):
+                pts = np.vstack([first[None, :], xy[lo:hi], last[None, :]])    # no point to drop: all kept
+                out[i, j] = _level_track(pts, z), tuple(k - lo + 1 for k in hps if lo <= k < hi)
+            else:
+                out[i, j] = _cut_one_by_one(xy, z, first, last, range(lo, hi), set(hps))
+    return out
+
+
+def _cut_one_by_one(xy, z: float, first, last, inner, hps):
+    """A cut dropping, one by one, every point within 1e-6 m of the one before it."""
+    pts, hp_vertex = [first], []
+    for k in inner:
+        if np.linalg.norm(xy[k] - pts[-1]) > 1e-6:
+            pts.append(xy[k])
+        if k in hps:
+            hp_vertex.append(len(pts) - 1)
+    if np.linalg.norm(last - pts[-1]) > 1e-6:
+        pts.append(last)
+    return _level_track(np.asarray(pts), z), tuple(hp_vertex)
+
+
+def _level_track(xy: np.ndarray, z: float) -> np.ndarray:
+    track = np.column_stack([xy, np.full(len(xy), z)])
     track.flags.writeable = False
-    return track, tuple(hp_vertex)
+    return track
