@@ -60,6 +60,15 @@ def sites(tmp_path):
     return d
 
 
+@pytest.fixture(scope="module")
+def earlier_plan(tmp_path_factory) -> Path:
+    """A complete plan of the paper site (seed 1), made once: tests that need an earlier plan copy it."""
+    out = tmp_path_factory.mktemp("earlier") / "plan"
+    code, _, err = gcs("plan", "--area", PAPER, "--out", out, "--quiet", "--seed", "1")
+    assert code == 0, err
+    return out
+
+
 def assert_complete_plan(d: Path) -> None:
     assert {p.name for p in d.iterdir()} == PLAN_FILES
     m = json.loads((d / "manifest.json").read_text())
@@ -121,11 +130,11 @@ def test_out_inside_the_site_folder_is_written_there_with_its_parents(sites):
         assert stat.S_IMODE(f.stat().st_mode) == 0o644, f
 
 
-def test_an_earlier_plan_is_replaced_and_nothing_is_left_beside_it(sites, tmp_path):
+def test_an_earlier_plan_is_replaced_and_nothing_is_left_beside_it(sites, tmp_path, earlier_plan):
     out = tmp_path / "plan"
-    for seed in ("1", "2"):
-        code, _, err = gcs("plan", "--area", sites / "site.geojson", "--out", out, "--quiet", "--seed", seed)
-        assert code == 0, err
+    shutil.copytree(earlier_plan, out)                      # seed 1
+    code, _, err = gcs("plan", "--area", sites / "site.geojson", "--out", out, "--quiet", "--seed", "2")
+    assert code == 0, err
     assert_complete_plan(out)
     assert json.loads((out / "manifest.json").read_text())["seed"] == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mysites", "plan"]
@@ -214,9 +223,9 @@ def test_ctrl_c_at_any_moment_gives_one_line_and_a_complete_plan_or_nothing(tmp_
         assert "nothing was written" in line
 
 
-def test_ctrl_c_while_replacing_an_earlier_plan_keeps_a_complete_plan(tmp_path):
+def test_ctrl_c_while_replacing_an_earlier_plan_keeps_a_complete_plan(tmp_path, earlier_plan):
     out = tmp_path / "plan"
-    assert gcs("plan", "--area", PAPER, "--out", out, "--quiet", "--seed", "1")[0] == 0
+    shutil.copytree(earlier_plan, out)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     for offset_s in (0.4, 1.0):
         p = subprocess.Popen([sys.executable, "-m", "gcs", "plan", "--area", str(PAPER), "--out", str(out)],
@@ -246,8 +255,8 @@ def test_too_many_tails_for_the_formation_is_bad_input(tmp_path, tails):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_upload_without_connect_is_bad_input(tmp_path):
-    assert gcs("plan", "--area", PAPER, "--out", tmp_path / "plan", "--quiet")[0] == 0
+def test_upload_without_connect_is_bad_input(tmp_path, earlier_plan):
+    shutil.copytree(earlier_plan, tmp_path / "plan")
     code, _, err = gcs("upload", tmp_path / "plan")
     assert code == 2
     one_line(err, "--connect")

@@ -218,11 +218,11 @@ def test_refusal_happens_before_allocating_a_huge_grid():
 
 
 def _least_clearance(footprint, grown) -> float:
-    """The smallest distance from the grown outline (sampled every 2 cm) to the footprint."""
+    """The smallest distance from the grown outline to the footprint: exact (GEOS segment-to-segment
+    distances over every ring), so no point between samples can come closer unseen."""
     rings = [grown.exterior, *grown.interiors] if grown.geom_type == "Polygon" else \
         [r for g in grown.geoms for r in (g.exterior, *g.interiors)]
-    pts = np.vstack([np.asarray(shapely.segmentize(r, 0.02).coords) for r in rings])
-    return float(shapely.distance(shapely.points(pts), footprint).min())
+    return float(min(shapely.distance(shapely.LineString(r.coords), footprint) for r in rings))
 
 
 def test_dilation_keeps_the_clearance_at_every_corner_angle():
