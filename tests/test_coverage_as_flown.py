@@ -26,8 +26,11 @@ from gcs.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 LOITER_TIME = 19          # MAV_CMD_NAV_LOITER_TIME in the QGC WPL 110 text
-SEEDS = range(1, 21)
-METHOD_SEEDS = range(1, 6)
+# The scenarios whose plans serve exactly Υ_Th as flown (margin 0 of 40 GUs) in the 30-plan sweep
+# `python bench/sweep_coverage_as_flown.py` (seeds 1-20 default, 1-5 k-means and greedy; all 30 pass):
+# the suite keeps the tightest; the bench script runs the whole sweep and ranks the margins.
+SEEDS = (2, 4, 11, 13, 20)
+METHOD_SEEDS = (2, 4)
 
 
 def d_jm_m(radio: dict) -> float:

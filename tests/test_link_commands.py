@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import shutil
+from pathlib import Path
+
+import pytest
 
 from gcs.cli import main
 from gcs.mission.waypoints import read_waypoints, write_waypoints
@@ -75,10 +79,16 @@ def test_missing_vehicle_is_named_with_the_links_tried(tmp_path, capsys):
     assert "sysid 9: no HEARTBEAT within 0.5 s on " + f.urls[0] in capsys.readouterr().err
 
 
-def _real_plan(tmp_path):
-    out = tmp_path / "plan"
+@pytest.fixture(scope="module")
+def paper_plan(tmp_path_factory):
+    """`gcs plan` of the paper site, made once for the module (tests copy it before changing it)."""
+    out = tmp_path_factory.mktemp("paper") / "plan"
     assert main(["plan", "--quiet", "--area", "examples/paper_site.geojson", "--out", str(out)]) == 0
     return out
+
+
+def _real_plan(tmp_path, paper_plan):
+    return Path(shutil.copytree(paper_plan, tmp_path / "plan"))
 
 
 def _fleet_on_launch_spots(stack, plan_dir, **kw):
@@ -92,8 +102,8 @@ def _fleet_on_launch_spots(stack, plan_dir, **kw):
     return urls
 
 
-def test_a_planned_swarm_passes_review_uploads_verifies_and_flies_to_landing(tmp_path, capsys):
-    d = _real_plan(tmp_path)
+def test_a_planned_swarm_passes_review_uploads_verifies_and_flies_to_landing(tmp_path, paper_plan, capsys):
+    d = _real_plan(tmp_path, paper_plan)
     with contextlib.ExitStack() as stack:
         urls = _fleet_on_launch_spots(stack, d, speedup=200.0)
         assert main(["upload", str(d)] + urls + QUICK) == 0            # no --force: the review passes
@@ -104,9 +114,9 @@ def test_a_planned_swarm_passes_review_uploads_verifies_and_flies_to_landing(tmp
         assert all(f"sysid {s}: HP {k} reached" in out for k in range(1, 5)) and f"sysid {s}: landed" in out
 
 
-def test_a_vehicle_away_from_its_launch_spot_is_not_flown(tmp_path, capsys):
-    d = _real_plan(tmp_path)
-    with fleet(5) as f:                      # all five stand in Canberra, far from the plan's spots
+def test_a_vehicle_away_from_its_launch_spot_is_not_flown(tmp_path, paper_plan, capsys):
+    d = _real_plan(tmp_path, paper_plan)
+    with fleet(5, speedup=20.0) as f:        # all five stand in Canberra, far from the plan's spots
         urls = [a for u in f.urls for a in ("--connect", u)]
         assert main(["upload", str(d)] + urls + QUICK) == 0
         assert main(["fly", str(d), "--timeout-s", "5"] + urls + QUICK) == 1
@@ -114,8 +124,8 @@ def test_a_vehicle_away_from_its_launch_spot_is_not_flown(tmp_path, capsys):
     assert "sysid 1: stands" in err and "from its launch spot" in err and "place it there" in err
 
 
-def test_a_plan_that_fails_its_review_is_not_uploaded_without_force(tmp_path, capsys):
-    d = _real_plan(tmp_path)
+def test_a_plan_that_fails_its_review_is_not_uploaded_without_force(tmp_path, paper_plan, capsys):
+    d = _real_plan(tmp_path, paper_plan)
     man = json.loads((d / "manifest.json").read_text())
     man["coverage"]["threshold"] = 0.999                                  # break C5 on purpose
     (d / "manifest.json").write_text(json.dumps(man))
