@@ -32,7 +32,7 @@ from .terrain import grounded, spot_ground_m, uav_mission
 from .swarm import (Formation, best_launch_bearing_deg, check_separation, hover_tracks, launch_spots,
                     swarm_paths)
 from .trajectory.flown import ExactClearance
-from .trajectory.smooth import segment_is_clear
+from .trajectory.smooth import segments_clear
 
 @dataclass(frozen=True)
 class Sortie:
@@ -66,10 +66,13 @@ def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m:
             if len(hit_u):
                 return (f"the launch spot of {formation.name(int(hit_u[0]))} stands within {clearance_m:g} m "
                         f"of {named[int(hit_g[0])][1]}")
+        legs = []                          # every UAV's level transit out to its slot and back
         for u, ((e, n), t) in enumerate(zip(np.asarray(spots, dtype=float), tracks)):
-            for p, q, what in (((e, n, t[0, 2]), t[0], "out to its slot"), (t[-1], (e, n, t[-1, 2]), "back")):
-                if not (segment_is_clear(world, p, q, band_m=band) or exact.segment_is_clear(p, q)):
-                    return f"the transit of {formation.name(u)} {what} {_blocker(site, p, q, clearance_m)}"
+            legs += [(u, (e, n, t[0, 2]), t[0], "out to its slot"), (u, t[-1], (e, n, t[-1, 2]), "back")]
+        grid_ok = segments_clear(world, [p for _, p, _, _ in legs], [q for _, _, q, _ in legs], band_m=band)
+        for (u, p, q, what), ok in zip(legs, grid_ok):
+            if not (ok or exact.segment_is_clear(p, q)):
+                return f"the transit of {formation.name(u)} {what} {_blocker(site, p, q, clearance_m)}"
         return None
     return accept
 
@@ -88,17 +91,21 @@ def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearan
     (:class:`gcs.trajectory.flown.ExactClearance`: the routes flown on the exact geometry)."""
     shapes = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
              [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
+    footprints = np.array([shape for shape, _ in shapes], dtype=object)
     exact = ExactClearance(site, world, clearance_m)
     for u, path in enumerate(paths):
-        for p, q in zip(path[:-1], path[1:]):
-            if np.allclose(p[:2], q[:2]):          # climb or descent: a vertical column
-                col = Point(float(p[0]), float(p[1]))
-                for shape, what in shapes:
-                    if float(shapely.distance(col, shape)) < clearance_m - 1e-6:
-                        raise SafetyError(f"{formation.name(u)}: the climb/descent column at east {p[0]:.1f}, "
-                                          f"north {p[1]:.1f} m is within {clearance_m:g} m of {what}; "
-                                          "give swarm.launch_spots_m or swarm.launch_bearing_deg")
-            elif not (segment_is_clear(world, p, q, band_m=band) or exact.segment_is_clear(p, q)):
+        path = np.asarray(path, dtype=float)
+        column = np.all(np.isclose(path[:-1, :2], path[1:, :2]), axis=1)     # np.allclose, row by row
+        grid_ok = segments_clear(world, path[:-1], path[1:], band_m=band)
+        for p, q, vertical, ok in zip(path[:-1], path[1:], column, grid_ok):
+            if vertical:                           # climb or descent: a vertical column
+                near = shapely.distance(Point(float(p[0]), float(p[1])), footprints) < clearance_m - 1e-6
+                if near.any():
+                    what = shapes[int(np.argmax(near))][1]
+                    raise SafetyError(f"{formation.name(u)}: the climb/descent column at east {p[0]:.1f}, "
+                                      f"north {p[1]:.1f} m is within {clearance_m:g} m of {what}; "
+                                      "give swarm.launch_spots_m or swarm.launch_bearing_deg")
+            elif not (ok or exact.segment_is_clear(p, q)):
                 raise SafetyError(f"{formation.name(u)}: segment ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) → "
                                   f"({q[0]:.1f}, {q[1]:.1f}, {q[2]:.1f}) m {_blocker(site, p, q, clearance_m)}")
 
@@ -248,9 +255,12 @@ def _rtl_return(world: Grid, formation: Formation, template: MissionTemplate, tr
     # after the last HP's loiter each UAV is back in its cruise slot (one vertex on)
     last = max(hp_vertex) + 1 if hp_vertex else len(tracks[0]) - 1
     paths = []
-    for t, (e, n) in zip(tracks, np.asarray(spots, dtype=float)):
+    spots = np.asarray(spots, dtype=float)
+    home = [(e, n, t[last][2]) for t, (e, n) in zip(tracks, spots)]
+    clear = segments_clear(world, [t[last] for t in tracks], home, band_m=band)
+    for t, (e, n), ok in zip(tracks, spots, clear):
         end = t[last]
-        if not segment_is_clear(world, end, (e, n, end[2]), band_m=band):
+        if not ok:
             return False, (f"RTL not used: the straight line home of {formation.name(len(paths))} is blocked; "
                            "flying the planned return instead"), []
         pts = np.vstack([[e, n, 0.0], [e, n, t[0, 2]], t[:last + 1], [e, n, end[2]], [e, n, 0.0]])

@@ -415,20 +415,28 @@ def _parallel_pairs(p1, q1, p2, q2, dist, c1, c2, parallel):
     the four ends against the other segment (a nearly parallel pair may meet at its far end; the guess
     stays unless an end is more than 1e-9 m closer)."""
     p1, q1, p2, q2 = (np.broadcast_to(x, dist.shape + (3,))[parallel] for x in (p1, q1, p2, q2))
-    best, b1, b2 = dist[parallel], c1[parallel], c2[parallel]
-    for end, (p, q), first in ((p1, (p2, q2), True), (q1, (p2, q2), True), (p2, (p1, q1), False),
-                               (q2, (p1, q1), False)):
-        v = q - p
-        t = np.clip(np.einsum("...k,...k", end - p, v) / np.einsum("...k,...k", v, v), 0.0, 1.0)
-        on = p + t[..., None] * v
-        d = np.linalg.norm(end - on, axis=-1)
-        better = d < best - 1e-9
-        best = np.where(better, d, best)
-        b1 = np.where(better[..., None], end if first else on, b1)
-        b2 = np.where(better[..., None], on if first else end, b2)
-    dist, c1, c2 = dist.copy(), c1.copy(), c2.copy()
-    dist[parallel], c1[parallel], c2[parallel] = best, b1, b2
-    return dist, c1, c2
+    ends, base, tip = np.stack([p1, q1, p2, q2]), np.stack([p2, p2, p1, p1]), np.stack([q2, q2, q1, q1])
+    v = tip - base
+    t = np.clip(np.einsum("...k,...k", ends - base, v) / np.einsum("...k,...k", v, v), 0.0, 1.0)
+    on = base + t[..., None] * v                  # the point of the other segment nearest to each end
+    d = np.linalg.norm(ends - on, axis=-1)
+    best, pick = dist[parallel], np.full(len(p1), -1)
+    for k in range(4):
+        better = d[k] < best - 1e-9
+        best, pick = np.where(better, d[k], best), np.where(better, k, pick)
+    rows = np.flatnonzero(pick >= 0)
+    if len(rows) == 0:
+        return dist, c1, c2
+    k = pick[rows]
+    first = k < 2                                 # an end of the first segment against the second
+    at_end, at_on = ends[k, rows], on[k, rows]
+    at = np.flatnonzero(parallel)[rows]            # flat positions of the pairs that got closer
+    shape = dist.shape
+    dist, c1, c2 = dist.reshape(-1).copy(), c1.reshape(-1, 3).copy(), c2.reshape(-1, 3).copy()
+    dist[at] = best[rows]
+    c1[at] = np.where(first[:, None], at_end, at_on)
+    c2[at] = np.where(first[:, None], at_on, at_end)
+    return dist.reshape(shape), c1.reshape(shape + (3,)), c2.reshape(shape + (3,))
 
 
 def segment_distance_m(p1, q1, p2, q2) -> np.ndarray:
@@ -445,21 +453,23 @@ def _near_pairs(p: np.ndarray, q: np.ndarray, own: np.ndarray, chunk_pairs: int)
     """Segment pairs (a, b) of different paths (own[a] < own[b]) that may be the closest: the gap between
     their bounding boxes is at most an upper bound of the least distance (that between two segment
     starts), with room for rounding.  Sorted by (own[a], own[b], a, b), the order of a pair-by-pair scan."""
-    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    lo, hi, start = np.minimum(p, q).T.copy(), np.maximum(p, q).T.copy(), p.T.copy()   # (3, S): long rows
     rows = max(1, chunk_pairs // len(p))
     bound, kept = math.inf, []
     for r in range(0, len(p), rows):
         sl = slice(r, r + rows)
+        gap2 = ends2 = 0.0
+        for k in range(3):
+            gap = np.maximum(np.maximum(lo[k, sl, None] - hi[k, None], lo[k, None] - hi[k, sl, None]), 0.0)
+            end = start[k, sl, None] - start[k, None]
+            gap2, ends2 = gap2 + gap * gap, ends2 + end * end
         other = own[sl, None] < own[None, :]
-        gap = np.maximum(np.maximum(lo[sl, None, :] - hi[None], lo[None] - hi[sl, None, :]), 0.0)
-        low = np.where(other, np.sqrt(np.einsum("...k,...k", gap, gap)), np.inf)
-        ends = p[sl, None, :] - p[None]
-        bound = min(bound, float(np.where(other, np.sqrt(np.einsum("...k,...k", ends, ends)), np.inf).min()))
-        a, b = np.nonzero(low <= bound * (1.0 + 1e-9) + 1e-6)
-        kept.append((a + r, b, low[a, b]))
+        bound = min(bound, math.sqrt(float(np.where(other, ends2, np.inf).min())))
+        a, b = np.nonzero(other & (gap2 <= (bound * (1.0 + 1e-9) + 1e-6) ** 2))
+        kept.append((a + r, b, gap2[a, b]))
     a = np.concatenate([k[0] for k in kept])
     b = np.concatenate([k[1] for k in kept])
-    keep = np.concatenate([k[2] for k in kept]) <= bound * (1.0 + 1e-9) + 1e-6
+    keep = np.concatenate([k[2] for k in kept]) <= (bound * (1.0 + 1e-9) + 1e-6) ** 2
     a, b = a[keep], b[keep]
     order = np.lexsort((b, a, own[b], own[a]))
     return a[order], b[order]

@@ -139,21 +139,40 @@ def _anchors(items: Sequence[MissionItem]) -> list[int]:
     return out
 
 
+def _section(items, lo: int, hi: int, rates: Rates) -> tuple[tuple[tuple[float, float], ...], float]:
+    """What the flight time from anchor ``lo`` (after its hold) to arriving at anchor ``hi`` depends on besides
+    the speed: per leg (horizontal metres beyond the waypoint radius, vertical seconds), and the holds."""
+    nav = [it for it in items[lo:hi + 1] if it.command in _NAV_POS]
+    legs = []
+    for a, b in zip(nav, nav[1:]):
+        h, dz = _leg(a, b)
+        legs.append((max(h - rates.radius_m, 0.0), dz / rates.up_m_s if dz > 0 else -dz / rates.down_m_s))
+    return tuple(legs), sum(_hold_s(it) for it in nav[1:-1])
+
+
+def _section_time(section, speed: float) -> float:
+    """:func:`_leg_s` summed over the section's legs at ``speed``, plus its holds."""
+    legs, holds = section
+    total = 0
+    for h, v in legs:
+        total += max(h / speed, v)
+    return total + holds
+
+
 def _section_s(items, lo: int, hi: int, speed: float, rates: Rates) -> float:
     """Flight time from anchor ``lo`` (after its hold) to arriving at anchor ``hi`` at ``speed``."""
-    nav = [it for it in items[lo:hi + 1] if it.command in _NAV_POS]
-    legs = sum(_leg_s(*_leg(a, b), speed, rates) for a, b in zip(nav, nav[1:]))
-    return legs + sum(_hold_s(it) for it in nav[1:-1])
+    return _section_time(_section(items, lo, hi, rates), speed)
 
 
 def _speed_for(items, lo: int, hi: int, target_s: float, cruise: float, rates: Rates) -> float:
     """The horizontal speed (≤ cruise) at which the section takes ``target_s`` (bisection)."""
-    if _section_s(items, lo, hi, cruise, rates) >= target_s - 1e-6:
+    section = _section(items, lo, hi, rates)
+    if _section_time(section, cruise) >= target_s - 1e-6:
         return cruise
     a, b = 0.05, cruise
     for _ in range(60):
         mid = 0.5 * (a + b)
-        if _section_s(items, lo, hi, mid, rates) > target_s:
+        if _section_time(section, mid) > target_s:
             a = mid
         else:
             b = mid

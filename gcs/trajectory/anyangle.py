@@ -13,7 +13,7 @@ GEOS's rounded buffer circumscribes the exact offset (the factor of ``grid._dila
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -80,6 +80,7 @@ class VisibilityGraph:
     next: np.ndarray
     graph: csr_matrix              # (V, V) segment lengths
     tree: shapely.STRtree          # over the shrunk zones
+    memo: dict = field(default_factory=dict, compare=False, repr=False)   # a point's links, computed once
 
     def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """For segment rows a[i] → b[i]: whether each enters a zone's interior."""
@@ -119,29 +120,52 @@ def visibility_graph(zones) -> VisibilityGraph:
     return VisibilityGraph(zones, pts, prv, nxt, g, tree)
 
 
+def _links(vg: VisibilityGraph, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The corners point ``p`` joins (tangent at the corner, entering no zone) and their distances;
+    UnreachableError-free: the caller checks that ``p`` is outside the zones.  Memoised on ``vg``."""
+    key = ("links", float(p[0]), float(p[1]))
+    if key not in vg.memo:
+        n = len(vg.points)
+        vi = np.arange(n)
+        ok = _tangent_at(vg.points, vg.prev, vg.next, np.broadcast_to(p, (n, 2))) if n else np.zeros(0, dtype=bool)
+        vi = vi[ok]
+        at = np.broadcast_to(p, (len(vi), 2))
+        vi = vi[~vg.blocked(at, vg.points[vi])]
+        vg.memo[key] = vi, np.hypot(*(np.broadcast_to(p, (len(vi), 2)) - vg.points[vi]).T)
+    return vg.memo[key]
+
+
+def _sees(vg: VisibilityGraph, p: np.ndarray, q: np.ndarray) -> bool:
+    """Whether the segment p → q enters no zone (memoised on ``vg``)."""
+    key = ("sees", float(p[0]), float(p[1]), float(q[0]), float(q[1]))
+    if key not in vg.memo:
+        vg.memo[key] = not bool(vg.blocked(p[None, :], q[None, :])[0])
+    return vg.memo[key]
+
+
 def shortest_paths(vg: VisibilityGraph, nodes) -> tuple[np.ndarray, dict]:
     """Exact shortest planar paths between every pair of ``nodes`` ((M, 2) points) around the zones.
 
     Returns (distance matrix (M, M), {(a, b): (K, 2) polyline from node a to node b}).
-    Raises UnreachableError if a node is inside a zone or two nodes are not connected."""
+    Raises UnreachableError if a node is inside a zone or two nodes are not connected.
+    A node's links to the corners and to the other nodes are kept on ``vg`` for the next call."""
     nodes = np.asarray(nodes, dtype=float).reshape(-1, 2)
     m, n = len(nodes), len(vg.points)
     for k, p in enumerate(nodes):
         if vg.inside(p):
             raise UnreachableError(f"exact route: point {k} ({p[0]:.1f}, {p[1]:.1f}) m lies inside a clearance zone")
     # node ↔ corner edges (tangent at the corner), node ↔ node edges
-    ni, vi = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
-    ni, vi = ni.ravel(), vi.ravel()
-    ok = _tangent_at(vg.points[vi], vg.prev[vi], vg.next[vi], nodes[ni]) if n else np.zeros(0, dtype=bool)
-    ni, vi = ni[ok], vi[ok]
-    free = ~vg.blocked(nodes[ni], vg.points[vi])
-    ni, vi = ni[free], vi[free]
+    links = [_links(vg, p) for p in nodes]
+    ni = np.concatenate([np.full(len(v), k) for k, (v, _) in enumerate(links)]).astype(int)
+    vi = np.concatenate([v for v, _ in links]).astype(int)
+    w_nv = np.concatenate([w for _, w in links]).astype(float)
     a, b = np.triu_indices(m, 1)
-    direct = ~vg.blocked(nodes[a], nodes[b])
+    direct = np.array([_sees(vg, nodes[i], nodes[j]) for i, j in zip(a, b)], dtype=bool)
     a, b = a[direct], b[direct]
     size = n + m
-    g = vg.graph.tocoo()
-    w_nv = np.hypot(*(nodes[ni] - vg.points[vi]).T)
+    if "coo" not in vg.memo:
+        vg.memo["coo"] = vg.graph.tocoo()
+    g = vg.memo["coo"]
     w_nn = np.hypot(*(nodes[a] - nodes[b]).T)
     rows = np.r_[g.row, n + ni, vi, n + a, n + b]
     cols = np.r_[g.col, vi, n + ni, n + b, n + a]
@@ -153,7 +177,7 @@ def shortest_paths(vg: VisibilityGraph, nodes) -> tuple[np.ndarray, dict]:
     if not np.all(np.isfinite(out)):
         a, b = np.argwhere(~np.isfinite(out))[0]
         raise UnreachableError(f"exact route: point {b} cannot be reached from point {a} around the clearance zones")
-    paths = {}
+    paths, back = {}, pred.tolist()
     for s in range(m):
         for t in range(m):
             if s == t:
@@ -161,7 +185,7 @@ def shortest_paths(vg: VisibilityGraph, nodes) -> tuple[np.ndarray, dict]:
             seq, v = [], n + t
             while v != n + s:
                 seq.append(v)
-                v = pred[s, v]
+                v = back[s][v]
             seq.append(n + s)
             paths[(s, t)] = allpts[seq[::-1]]
     return out, paths

@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import SafetyError
 from ..grid import Grid
 
-__all__ = ["segment_is_clear", "segment_cells", "smooth_path", "polyline_length_m", "cell_centres"]
+__all__ = ["segment_is_clear", "segments_clear", "segment_cells", "smooth_path", "polyline_length_m", "cell_centres"]
 
 _EPS_CELL = 1e-9     # a ground-track point this close (in cells) to a grid line lies on it
 
@@ -117,6 +117,69 @@ def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0, band_m: tuple[f
     return bool(np.all(z[:, None] > grid.top_m[ii, jj] + margin_m))
 
 
+def segments_clear(grid: Grid, p, q, *, margin_m: float = 0.0, band_m: tuple[float, float] | None = None
+                   ) -> np.ndarray:
+    """:func:`segment_is_clear` of every row pair p[k] → q[k] ((K, 3) each) in one pass, (K,) bool.
+
+    The same rule computed the same way (ends and grid-line crossings of each segment, the cells
+    around each, its altitude there), for many segments at once.
+    """
+    p = np.asarray(p, dtype=float).reshape(-1, 3)
+    q = np.asarray(q, dtype=float).reshape(-1, 3)
+    n = len(p)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    lo, hi = band_m if band_m is not None else (float(grid.z_m[0]), float(grid.z_m[-1]))
+    tol = 1e-9 * max(1.0, abs(hi))
+    ok = ~((np.minimum(p[:, 2], q[:, 2]) < lo - tol) | (np.maximum(p[:, 2], q[:, 2]) > hi + tol))
+    origin = np.array([grid.x0, grid.y0])
+    u0 = (p[:, :2] - origin) / grid.cell_m
+    d = (q[:, :2] - origin) / grid.cell_m - u0
+    seg, ts = [np.repeat(np.arange(n), 2)], [np.tile([0.0, 1.0], n)]
+    for a in (0, 1):
+        moving = d[:, a] != 0.0
+        first = np.ceil(np.minimum(u0[:, a], u0[:, a] + d[:, a]))
+        count = np.where(moving, np.maximum(np.floor(np.maximum(u0[:, a], u0[:, a] + d[:, a])) + 1.0 - first, 0.0),
+                         0.0).astype(np.int64)
+        owner = np.repeat(np.arange(n), count)
+        step = np.arange(len(owner)) - np.repeat(np.cumsum(count) - count, count)
+        seg.append(owner)
+        ts.append(((first[owner] + step) - u0[owner, a]) / d[owner, a])
+    seg, t = np.concatenate(seg), np.clip(np.concatenate(ts), 0.0, 1.0)
+    order = np.lexsort((t, seg))
+    seg, t = seg[order], t[order]
+    fresh = np.r_[True, (seg[1:] != seg[:-1]) | (t[1:] != t[:-1])]        # np.unique within each segment
+    seg, t = seg[fresh], t[fresh]
+    x = u0[seg, 0] + t * d[seg, 0]
+    y = u0[seg, 1] + t * d[seg, 1]
+    z = p[seg, 2] + t * (q[seg, 2] - p[seg, 2])
+    ilo, ihi = _closed_cells(x)
+    jlo, jhi = _closed_cells(y)
+    nx, ny = grid.top_m.shape
+    outside = (ilo < 0) | (jlo < 0) | (ihi >= nx) | (jhi >= ny)
+    ci, cj = np.clip(ilo, 0, nx - 1), np.clip(jlo, 0, ny - 1)
+    di, dj = np.clip(ihi, 0, nx - 1), np.clip(jhi, 0, ny - 1)
+    top = grid.top_m
+    above = ((z > top[ci, cj] + margin_m) & (z > top[ci, dj] + margin_m) & (z > top[di, cj] + margin_m)
+             & (z > top[di, dj] + margin_m))
+    bad = np.bincount(seg, weights=(outside | ~above).astype(float), minlength=n) > 0
+    return ok & ~bad
+
+
+def _farthest_seen(grid: Grid, pts: np.ndarray, anchor: int, j: int, last: int, margin_m: float) -> int:
+    """From vertex j, the last vertex up to ``last`` that ``pts[anchor]`` sees over clear segments to every
+    one before it: j advances while anchor → j + 1 is clear (tested in growing batches)."""
+    window = 4
+    while j < last:
+        targets = np.arange(j + 1, min(last, j + window) + 1)
+        clear = segments_clear(grid, np.broadcast_to(pts[anchor], (len(targets), 3)), pts[targets],
+                               margin_m=margin_m)
+        if not clear.all():
+            return j + int(np.argmin(clear))
+        j, window = int(targets[-1]), 2 * window
+    return j
+
+
 def _collinear(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> bool:
     """b lies on the segment a → c (same direction), up to rounding."""
     ab, bc = b - a, c - b
@@ -146,16 +209,15 @@ def smooth_path(grid: Grid, cells, *, margin_m: float = 0.0) -> np.ndarray:
     pts = cell_centres(grid, c)
     if len(pts) == 1:
         return pts
-    for s in range(len(pts) - 1):
-        if not segment_is_clear(grid, pts[s], pts[s + 1], margin_m=margin_m):
-            raise SafetyError(f"grid path step {s} from cell {tuple(map(int, c[s]))} to "
-                              f"{tuple(map(int, c[s + 1]))} enters an obstacle's clearance zone, "
-                              "a no-fly zone or leaves the band: plan it on the free cubes")
+    steps = segments_clear(grid, pts[:-1], pts[1:], margin_m=margin_m)
+    if not steps.all():
+        s = int(np.argmin(steps))
+        raise SafetyError(f"grid path step {s} from cell {tuple(map(int, c[s]))} to "
+                          f"{tuple(map(int, c[s + 1]))} enters an obstacle's clearance zone, "
+                          "a no-fly zone or leaves the band: plan it on the free cubes")
     out, anchor, last = [0], 0, len(pts) - 1
     while anchor < last:
-        j = anchor + 1
-        while j < last and segment_is_clear(grid, pts[anchor], pts[j + 1], margin_m=margin_m):
-            j += 1
+        j = _farthest_seen(grid, pts, anchor, anchor + 1, last, margin_m)
         out.append(j)
         anchor = j
     poly = [pts[k] for k in out]
