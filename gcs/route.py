@@ -13,6 +13,7 @@ leg is finally smoothed into a few straight, clearance-checked segments.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -152,19 +153,40 @@ _MAX_CUT_TRIES = 60
 _MAX_TRIES = 90
 
 
-def _cut_candidates(tour, spots, z: float, formation, k0: int) -> list:
-    """Candidate flights of one tour from the head's spot: its track cut at every pair of distances."""
-    from .trajectory.flown import tour_cuts
+def _cut_candidates(ways, z: float, formation) -> list:
+    """The _MAX_CUT_TRIES candidate flights with the shortest head flight (then the shortest transits, then
+    the first enumerated) among every tour ``ways`` ((tour, spots) each) cut at every pair of distances.
+
+    The head flight of every cut is first estimated from its arc length (its ratio to the tour within a few
+    1e-7: rounding, and the points within 1e-6 m of another that a cut drops); only the cuts that can rank
+    among the first _MAX_CUT_TRIES once that ratio is rounded to 1e-4 (ranked first) are built."""
+    from .trajectory.flown import TourCuts
+    rough = []
+    for tour, spots in ways:
+        cuts, spot = TourCuts(tour), np.asarray(spots[0], dtype=float)
+        for a_m in _CUTS_M:
+            for b_m in _CUTS_M:
+                span = cuts.span(a_m, b_m)
+                if span is not None:
+                    head_m = (math.hypot(*(spot - cuts.at(span[0]))) + (span[1] - span[0])
+                              + math.hypot(*(cuts.at(span[1]) - spot)))
+                    rough.append((head_m / tour.length_m, len(rough), cuts, a_m, b_m, tour, spots))
+    if len(rough) > _MAX_CUT_TRIES:
+        worst = sorted(r[0] for r in rough)[_MAX_CUT_TRIES - 1]
+        rough = [r for r in rough if r[0] <= worst + 1e-4 + 1e-5]
     out = []
-    spots_xy, slots = np.asarray(spots, dtype=float), formation.offsets_m[:, :2]
-    for track, hp_vertex in tour_cuts(tour, _CUTS_M, _CUTS_M).values():     # start outer, end inner
+    slots = formation.offsets_m[:, :2]
+    for _ratio, k, cuts, a_m, b_m, tour, spots in rough:
+        track, hp_vertex = cuts.cut(a_m, b_m)
         head = np.vstack([[*spots[0], z], track, [*spots[0], z]])
         head_m = float(np.linalg.norm(np.diff(head[:, :2], axis=0), axis=1).sum())
+        spots_xy = np.asarray(spots, dtype=float)
         out_m = np.hypot(*(spots_xy - track[0, :2] - slots).T)      # every UAV's transits to and from its slot
         back_m = np.hypot(*(spots_xy - track[-1, :2] - slots).T)
         tails_m = sum(float(o) + float(r) for o, r in zip(out_m, back_m))
-        out.append((round(head_m / tour.length_m, 4), tails_m, k0 + len(out), tour.order, track, hp_vertex, spots))
-    return out
+        out.append((round(head_m / tour.length_m, 4), tails_m, k, tour.order, track, hp_vertex, spots))
+    out.sort(key=lambda c: c[:3])
+    return out[:_MAX_CUT_TRIES]
 
 
 def _reversed(tour):
@@ -199,7 +221,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     except (ValueError, PlanningError):
         return None
     fixed = cfg.swarm.launch_spots_m is not None or cfg.swarm.launch_bearing_deg is not None
-    candidates, bound = [], {}
+    ways, bound = [], {}
     for bearing in ([None] if fixed else range(0, 360, 15)):
         spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
         try:
@@ -207,10 +229,8 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         except PlanningError:
             continue
         bound[bearing] = tour.length_m
-        for way in (tour, _reversed(tour)):
-            candidates += _cut_candidates(way, spots, z, formation, len(candidates))
-    candidates.sort(key=lambda c: c[:3])
-    candidates = candidates[:_MAX_CUT_TRIES]
+        ways += [(tour, spots), (_reversed(tour), spots)]
+    candidates = _cut_candidates(ways, z, formation)
     # the grid flight's layout: the track starts and ends at the home cube, the row points away from it
     start = np.asarray(route.polyline_m[0, :2], dtype=float)
     try:

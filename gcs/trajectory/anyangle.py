@@ -135,11 +135,19 @@ def _links(vg: VisibilityGraph, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return vg.memo[key]
 
 
-def _sees(vg: VisibilityGraph, p: np.ndarray, q: np.ndarray) -> bool:
-    """Whether the segment p → q enters no zone (memoised on ``vg``)."""
-    key = ("sees", float(p[0]), float(p[1]), float(q[0]), float(q[1]))
+def _sees(vg: VisibilityGraph, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """For segment rows p[i] → q[i]: whether each enters no zone (memoised on ``vg``)."""
+    keys = [("sees", float(a[0]), float(a[1]), float(b[0]), float(b[1])) for a, b in zip(p, q)]
+    new = [i for i, k in enumerate(keys) if k not in vg.memo]
+    for i, hit in zip(new, vg.blocked(p[new], q[new])):
+        vg.memo[keys[i]] = not bool(hit)
+    return np.array([vg.memo[k] for k in keys], dtype=bool)
+
+
+def _inside(vg: VisibilityGraph, p: np.ndarray) -> bool:
+    key = ("inside", float(p[0]), float(p[1]))
     if key not in vg.memo:
-        vg.memo[key] = not bool(vg.blocked(p[None, :], q[None, :])[0])
+        vg.memo[key] = vg.inside(p)
     return vg.memo[key]
 
 
@@ -152,7 +160,7 @@ def shortest_paths(vg: VisibilityGraph, nodes) -> tuple[np.ndarray, dict]:
     nodes = np.asarray(nodes, dtype=float).reshape(-1, 2)
     m, n = len(nodes), len(vg.points)
     for k, p in enumerate(nodes):
-        if vg.inside(p):
+        if _inside(vg, p):
             raise UnreachableError(f"exact route: point {k} ({p[0]:.1f}, {p[1]:.1f}) m lies inside a clearance zone")
     # node ↔ corner edges (tangent at the corner), node ↔ node edges
     links = [_links(vg, p) for p in nodes]
@@ -160,7 +168,7 @@ def shortest_paths(vg: VisibilityGraph, nodes) -> tuple[np.ndarray, dict]:
     vi = np.concatenate([v for v, _ in links]).astype(int)
     w_nv = np.concatenate([w for _, w in links]).astype(float)
     a, b = np.triu_indices(m, 1)
-    direct = np.array([_sees(vg, nodes[i], nodes[j]) for i, j in zip(a, b)], dtype=bool)
+    direct = _sees(vg, nodes[a], nodes[b])
     a, b = a[direct], b[direct]
     size = n + m
     if "coo" not in vg.memo:

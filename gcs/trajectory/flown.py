@@ -101,43 +101,54 @@ def cut_tour(tour: FlownTour, launch_m, start_m: float, end_m: float):
     """The cruise track of ``tour`` without its first ``start_m`` and last ``end_m`` metres (joined by
     the transits from and to the launch spot, which then run along the tour's first and last
     segments): (track, hp_vertex), or None when a cut would pass an HP or a segment's end."""
-    return tour_cuts(tour, (start_m,), (end_m,)).get((0, 0))
+    return TourCuts(tour).cut(start_m, end_m)
 
 
-def tour_cuts(tour: FlownTour, starts_m, ends_m) -> dict:
-    """Every cut of :func:`cut_tour` for the starts × ends, sharing the tour's arc lengths:
-    {(index in starts, index in ends): (track, hp_vertex)} for those that are not None."""
-    xy = np.asarray(tour.track_m[:, :2])
-    z = float(tour.track_m[0, 2])
-    seg = np.linalg.norm(np.diff(xy, axis=0), axis=1)
-    s = np.r_[0.0, np.cumsum(seg)]
-    short = np.r_[0, np.cumsum(seg <= 2e-6)]      # segments too short to be kept without a look
-    hps = sorted(set(tour.hp_vertex))
-    hp_s = s[list(tour.hp_vertex)]
-    arc = s.tolist()
+class TourCuts:
+    """The cuts of :func:`cut_tour` of one tour, sharing its arc lengths."""
 
-    def at(d: float) -> np.ndarray:
-        k = min(max(bisect.bisect_right(arc, d) - 1, 0), len(s) - 2)
+    def __init__(self, tour: FlownTour):
+        self.xy = np.asarray(tour.track_m[:, :2])
+        self.z = float(tour.track_m[0, 2])
+        seg = np.linalg.norm(np.diff(self.xy, axis=0), axis=1)
+        self.s = np.r_[0.0, np.cumsum(seg)]
+        self.short = np.r_[0, np.cumsum(seg <= 2e-6)]      # segments too short to be kept without a look
+        self.hps = sorted(set(tour.hp_vertex))
+        hp_s = self.s[list(tour.hp_vertex)]
+        self.hp_range = (hp_s.min(), hp_s.max()) if len(hp_s) else None
+        self.arc = self.s.tolist()
+
+    def span(self, start_m: float, end_m: float) -> tuple[float, float] | None:
+        """Where along the tour the cut starts and ends (m), or None when :func:`cut_tour` gives None."""
+        s = self.s
+        a, b = float(start_m), float(s[-1] - end_m)
+        if self.hp_range is not None and (a > self.hp_range[0] - 1.0 or b < self.hp_range[1] + 1.0):
+            return None
+        if a > s[1] + 1e-9 or b < s[-2] - 1e-9:      # the transits run along the tour's first and last segments
+            return None
+        return a, b
+
+    def at(self, d: float) -> np.ndarray:
+        """The point ``d`` metres along the tour."""
+        s, xy = self.s, self.xy
+        k = min(max(bisect.bisect_right(self.arc, d) - 1, 0), len(s) - 2)
         t = (d - s[k]) / max(s[k + 1] - s[k], 1e-12)
         return xy[k] + t * (xy[k + 1] - xy[k])
 
-    out = {}
-    for i, start in enumerate(starts_m):
-        for j, end_m in enumerate(ends_m):
-            a, b = float(start), float(s[-1] - end_m)
-            if len(hp_s) and (a > hp_s.min() - 1.0 or b < hp_s.max() + 1.0):
-                continue
-            if a > s[1] + 1e-9 or b < s[-2] - 1e-9:   # the transits run along the tour's first and last segments
-                continue
-            lo, hi = bisect.bisect_right(arc, a), bisect.bisect_left(arc, b)   # the vertices with a < s < b
-            first, last = at(a), at(b)
-            ends = (xy[lo] - first, last - xy[hi - 1]) if hi > lo else (last - first,)
-            if (hi == lo or short[hi - 1] == short[lo]) and all(math.hypot(*e) > 2e-6 for e in ends):
-                pts = np.vstack([first[None, :], xy[lo:hi], last[None, :]])    # no point to drop: all kept
-                out[i, j] = _level_track(pts, z), tuple(k - lo + 1 for k in hps if lo <= k < hi)
-            else:
-                out[i, j] = _cut_one_by_one(xy, z, first, last, range(lo, hi), set(hps))
-    return out
+    def cut(self, start_m: float, end_m: float):
+        """:func:`cut_tour`: (track, hp_vertex) or None."""
+        span = self.span(start_m, end_m)
+        if span is None:
+            return None
+        a, b = span
+        xy, short = self.xy, self.short
+        lo, hi = bisect.bisect_right(self.arc, a), bisect.bisect_left(self.arc, b)   # the vertices with a < s < b
+        first, last = self.at(a), self.at(b)
+        ends = (xy[lo] - first, last - xy[hi - 1]) if hi > lo else (last - first,)
+        if (hi == lo or short[hi - 1] == short[lo]) and all(math.hypot(*e) > 2e-6 for e in ends):
+            pts = np.vstack([first[None, :], xy[lo:hi], last[None, :]])    # no point to drop: all kept
+            return _level_track(pts, self.z), tuple(k - lo + 1 for k in self.hps if lo <= k < hi)
+        return _cut_one_by_one(xy, self.z, first, last, range(lo, hi), set(self.hps))
 
 
 def _cut_one_by_one(xy, z: float, first, last, inner, hps):
