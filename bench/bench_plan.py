@@ -10,11 +10,16 @@ Run from the repository root:  ``python bench/bench_plan.py [--repeat 3]``
 For each site it prints
 
 * **cold**: wall time of ``python -m gcs plan …`` as a fresh process (interpreter start,
-  imports, numba's cached kernels, planning, writing), best of ``--repeat``, and the
-  process's peak resident memory (``ru_maxrss`` of that child, from ``os.wait4``);
+  imports, numba's cached kernels, planning, writing), best of ``--repeat``, its CPU time
+  (user + system of that child, best of ``--repeat``) and the process's peak resident memory
+  (``ru_maxrss`` of that child, from ``os.wait4``);
 * **warm**: ``gcs.cli.main(["plan", …])`` in this process after one warm-up run, best of
-  ``--repeat`` (what a long-lived caller pays), and the Python-level peak allocation of one
-  run (tracemalloc: numpy arrays and Python objects; GEOS's C heap is not traced).
+  ``--repeat`` wall and CPU (what a long-lived caller pays), and the Python-level peak allocation
+  of one run (tracemalloc: numpy arrays and Python objects; GEOS's C heap is not traced).
+
+The machine's load average is printed before and after: on a shared machine the CPU times are
+the figures to compare.  ``python bench/bench_plan.py --repeat 3 > bench/results/bench_plan.txt``
+keeps the output that ``docs/trajectory_tables.py`` renders into the README.
 """
 
 from __future__ import annotations
@@ -42,8 +47,8 @@ SITES = (
 )
 
 
-def cold_run(site: Path, flags: tuple[str, ...], out: Path) -> tuple[float, float]:
-    """(wall seconds, peak RSS MiB) of one ``python -m gcs plan`` child process."""
+def cold_run(site: Path, flags: tuple[str, ...], out: Path) -> tuple[float, float, float]:
+    """(wall seconds, peak RSS MiB, CPU seconds) of one ``python -m gcs plan`` child process."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     cmd = [sys.executable, "-m", "gcs", "plan", "--area", str(site), "--out", str(out), "--quiet", *flags]
     t0 = time.perf_counter()
@@ -56,18 +61,18 @@ def cold_run(site: Path, flags: tuple[str, ...], out: Path) -> tuple[float, floa
         proc.stderr.close()
     if proc.returncode != 0:
         raise SystemExit(f"gcs plan failed on {site.name} (exit {proc.returncode}): {err.strip()}")
-    return wall, usage.ru_maxrss / 1024.0          # Linux: KiB
+    return wall, usage.ru_maxrss / 1024.0, usage.ru_utime + usage.ru_stime      # Linux: KiB
 
 
-def warm_run(site: Path, flags: tuple[str, ...], out: Path) -> float:
-    """Wall seconds of ``gcs.cli.main(["plan", …])`` in this process."""
+def warm_run(site: Path, flags: tuple[str, ...], out: Path) -> tuple[float, float]:
+    """(wall seconds, CPU seconds) of ``gcs.cli.main(["plan", …])`` in this process."""
     argv = ["plan", "--area", str(site), "--out", str(out), "--quiet", *flags]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with contextlib.redirect_stderr(io.StringIO()) as err:
         rc = main(argv)
     if rc != 0:
         raise SystemExit(f"gcs plan failed on {site.name} (exit {rc}): {err.getvalue().strip()}")
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def traced_peak_mib(site: Path, flags: tuple[str, ...], out: Path) -> float:
@@ -80,13 +85,29 @@ def traced_peak_mib(site: Path, flags: tuple[str, ...], out: Path) -> float:
         tracemalloc.stop()
 
 
+def _tree() -> str:
+    """The commit measured (``git describe``), or '?' outside a git checkout."""
+    try:
+        return subprocess.run(["git", "-C", str(ROOT), "describe", "--always", "--dirty"], capture_output=True,
+                              text=True, timeout=10).stdout.strip() or "?"
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+
+
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def main_bench(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per measurement (best is reported)")
     args = ap.parse_args(argv)
     print(f"gcs plan end to end — Python {platform.python_version()}, {platform.machine()}, "
           f"{os.cpu_count()} CPUs, best of {args.repeat}")
-    print(f"{'site':<10} {'cold s':>7} {'peak RSS MiB':>13} {'warm s':>7} {'traced peak MiB':>16}")
+    print(f"tree: {_tree()}")
+    print(f"load average before: {_load()}")
+    print(f"{'site':<10} {'cold s':>7} {'cold CPU s':>11} {'peak RSS MiB':>13} {'warm s':>7} {'warm CPU s':>11} "
+          f"{'traced peak MiB':>16}")
     with tempfile.TemporaryDirectory(prefix="bench_plan.") as tmp:
         for name, site, flags in SITES:
             if not site.exists():
@@ -97,8 +118,10 @@ def main_bench(argv=None) -> int:
             warm_run(site, flags, out)                            # warm-up (imports, numba kernels)
             warm = [warm_run(site, flags, out) for _ in range(args.repeat)]
             traced = traced_peak_mib(site, flags, out)
-            print(f"{name:<10} {min(c[0] for c in cold):7.2f} {max(c[1] for c in cold):13.0f} "
-                  f"{min(warm):7.2f} {traced:16.1f}")
+            print(f"{name:<10} {min(c[0] for c in cold):7.2f} {min(c[2] for c in cold):11.2f} "
+                  f"{max(c[1] for c in cold):13.0f} {min(w[0] for w in warm):7.2f} {min(w[1] for w in warm):11.2f} "
+                  f"{traced:16.1f}")
+    print(f"load average after: {_load()}")
     return 0
 
 

@@ -11,6 +11,8 @@ picks a renderer below, which reads only its source file under ``bench/results/`
   fig5                                    ``gcs experiment trajectory --out bench/results/fig5`` (trajectory.csv)
   route-bound                             ``python bench/bench_route_bound.py > bench/results/route_bound.txt`` (its printed output)
   sweep-speedup                           ``python bench/bench_experiments.py --json bench/results/sweep.json``
+  plan-speed                              ``python bench/bench_plan.py --repeat 3 > bench/results/bench_plan.txt``
+                                          (and ``bench_plan_before.txt``: the same script on the tree before)
 """
 
 from __future__ import annotations
@@ -159,8 +161,36 @@ def sweep_speedup() -> str:
     return "\n".join(out)
 
 
+def _bench_plan(name: str) -> dict:
+    """The printed output of bench/bench_plan.py: tree, load averages and one row of figures per site."""
+    out: dict = {"sites": {}}
+    for line in (RESULTS / name).read_text().splitlines():
+        if line.startswith("tree: "):
+            out["tree"] = line[6:]
+        elif line.startswith("load average "):
+            when, value = line[len("load average "):].split(": ")
+            out[when] = value.split()[0]
+        else:
+            f = line.split()
+            if len(f) == 7 and re.fullmatch(r"[\d.]+", f[1]):
+                out["sites"][f[0]] = dict(zip(("cold", "cold_cpu", "rss", "warm", "warm_cpu", "traced"), f[1:]))
+    return out
+
+
+def plan_speed() -> str:
+    """bench/bench_plan.py before and after, as printed: one row per tree and site."""
+    out = ["| tree | site | cold: wall / CPU s | peak RSS MiB | warm: wall / CPU s | load average (1 min) before → after |",
+           "|---|---|---|---|---|---|"]
+    for name, label in (("bench_plan_before.txt", "before"), ("bench_plan.txt", "this version")):
+        r = _bench_plan(name)
+        for site, f in r["sites"].items():
+            out.append(f"| {label} ({r.get('tree', '?')}) | {site} | {f['cold']} / {f['cold_cpu']} | {f['rss']} | "
+                       f"{f['warm']} / {f['warm_cpu']} | {r.get('before', '?')} → {r.get('after', '?')} |")
+    return "\n".join(out)
+
+
 RENDERERS = {"qlearning-methods": qlearning_methods, "fig4": fig4,
-             "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup}
+             "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup, "plan-speed": plan_speed}
 _BLOCK = re.compile(r"(<!-- generated:([\w-]+) -->\n)(.*?)(<!-- /generated:\2 -->)", re.S)
 
 
