@@ -53,11 +53,7 @@ class Terrain:
         """DEM (m AMSL) at local points, bilinear between pixel centres; TerrainError outside or on nodata."""
         e = np.atleast_1d(np.asarray(east, dtype=float))
         n = np.atleast_1d(np.asarray(north, dtype=float))
-        lon, lat = self._frame.to_geodetic(e, n)
-        x, y = self._to_dem.transform(np.atleast_1d(lon), np.atleast_1d(lat))
-        a, b, c, d, e_, f = self._inverse
-        col = a * x + b * y + c - 0.5
-        row = d * x + e_ * y + f - 0.5
+        col, row = self.pixel_of(e, n)
         rows, cols = self.values.shape
         c0 = np.clip(np.floor(col).astype(int), 0, max(cols - 2, 0))
         r0 = np.clip(np.floor(row).astype(int), 0, max(rows - 2, 0))
@@ -69,10 +65,18 @@ class Terrain:
         outside = (col < -0.5) | (col > cols - 0.5) | (row < -0.5) | (row > rows - 0.5) | ~np.isfinite(z)
         if outside.any():
             k = int(np.flatnonzero(outside)[0])
+            lon, lat = self._frame.to_geodetic(e[k:k + 1], n[k:k + 1])
             raise TerrainError(f"{self.path}: the DEM has no elevation at east {e[k]:.1f}, north {n[k]:.1f} m "
                                f"(lon {float(np.atleast_1d(lon)[k]):.7f}, lat {float(np.atleast_1d(lat)[k]):.7f}); "
                                "give a DEM covering the whole flight (area, launch zone and margins)")
         return z
+
+    def pixel_of(self, east, north) -> tuple[np.ndarray, np.ndarray]:
+        """(col, row) of local points in pixel-centre units: the bilinear pieces meet where they are integers."""
+        lon, lat = self._frame.to_geodetic(np.atleast_1d(east), np.atleast_1d(north))
+        x, y = self._to_dem.transform(np.atleast_1d(lon), np.atleast_1d(lat))
+        a, b, c, d, e_, f = self._inverse
+        return a * x + b * y + c - 0.5, d * x + e_ * y + f - 0.5
 
     def ground_m(self, east, north) -> np.ndarray:
         """Ground relative to home's ground (m), bilinear."""
