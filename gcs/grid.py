@@ -165,10 +165,14 @@ def estimate_grid_bytes(nx: int, ny: int, nz: int) -> int:
 
 def grid_dimensions(site, grid_cfg: GridConfig, *, extra_margin_m: float = 0.0,
                     cover=None) -> tuple[int, int, int]:
-    """(N_x, N_y, N_z) of the grid :func:`build_grid` would build, eq. (1); allocates nothing."""
-    _, _, lx, ly = _extent(site, grid_cfg, extra_margin_m, cover)
+    """(N_x, N_y, N_z) of the grid :func:`build_grid` would build, eq. (1); allocates no cubes (over
+    terrain the layers span the band over the grid's ground: TerrainError when the DEM does not cover it)."""
+    x0, y0, lx, ly = _extent(site, grid_cfg, extra_margin_m, cover)
     c = grid_cfg.cell_m
-    return _count(lx, c), _count(ly, c), len(_layers(grid_cfg, c))
+    nx, ny = _count(lx, c), _count(ly, c)
+    if getattr(site, "terrain", None) is None:
+        return nx, ny, len(_layers(grid_cfg, c))
+    return nx, ny, len(_terrain_layers(grid_cfg, c, _ground(site, grid_cfg, x0, y0, nx, ny)))
 
 
 def _nice_ceil(x: float) -> float:

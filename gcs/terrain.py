@@ -176,6 +176,13 @@ def attach_terrain(site, terrain: Terrain):
     return dataclasses.replace(site, obstacles=obstacles, terrain=terrain)
 
 
+def with_dem(site, cfg):
+    """The site over ``cfg.site.dem`` (``--dem``) when one is given, else the site unchanged."""
+    if cfg.site.dem is None:
+        return site
+    return attach_terrain(site, load_terrain(cfg.site.dem, site.frame))
+
+
 def spot_ground_m(site, spots_m) -> np.ndarray:
     """(K+1,) ground of each launch spot relative to home's ground (zeros on flat ground)."""
     spots = np.asarray(spots_m, dtype=float).reshape(-1, 2)

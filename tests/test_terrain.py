@@ -293,3 +293,33 @@ def test_the_review_checks_a_terrain_plan_against_its_dem_and_draws_the_ground(r
     (flat / "manifest.json").write_text(json.dumps(man))
     rc, out, _err = run("review", str(flat))
     assert rc == 1 and "obstacles      FAIL" in out, out
+
+
+def test_gcs_site_dem_reports_the_ground_at_home_over_the_area_and_at_the_given_spots(tmp_path):
+    dem = write_dem(tmp_path / "slope.tif", slope(grade=0.05))
+    site = write_site(tmp_path / "s.geojson", obstacles=())
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[swarm]\ntails = 1\nlaunch_spots_m = [[0.0, 0.0], [100.0, 100.0]]\n")
+    rc, out, err = run("site", str(site), "--dem", str(dem), "--config", str(cfg), "--json")
+    assert rc == 0, err
+    t = json.loads(out)["terrain"]
+    man = json.loads(out)["home"]
+    home = float(sample_dem(dem, np.array([[man["lon"], man["lat"]]]))[0])
+    assert t["home_amsl_m"] == pytest.approx(home, abs=0.5)
+    # the area's corners (aeqd metres) are its lowest and highest ground on the slope
+    lo, hi = (float(sample_dem(dem, np.array([TO_LL.transform(c, c)]))[0]) for c in (0.0, 2000.0))
+    assert t["area_amsl_m"]["min"] == pytest.approx(lo, abs=1.0) and t["area_amsl_m"]["max"] == pytest.approx(hi, abs=1.0)
+    spot = float(sample_dem(dem, np.array([TO_LL.transform(400.0, 400.0)]))[0])     # home (300, 300) + (100, 100)
+    assert t["launch_spots_amsl_m"][0] == pytest.approx(home, abs=0.5)
+    assert t["launch_spots_amsl_m"][1] == pytest.approx(spot, abs=0.5)
+    rc, text, _err = run("site", str(site), "--dem", str(dem))
+    assert rc == 0 and f"home {t['home_amsl_m']:.1f} m AMSL" in text
+
+
+def test_gcs_site_warns_when_the_dem_does_not_cover_what_gcs_plan_would_fly(tmp_path):
+    dem = write_dem(tmp_path / "small.tif", ridge(**RIDGE), half_m=900.0)
+    site = write_site(tmp_path / "s.geojson", obstacles=())
+    rc, out, _err = run("site", str(site), "--dem", str(dem))
+    assert rc == 0 and "warning: gcs plan will refuse this:" in out and "does not cover" in out
+    rc, _out, err = run("site", str(site), "--dem", str(tmp_path / "missing.tif"))
+    assert rc == 2 and err.count("\n") == 1 and "cannot read the DEM" in err

@@ -31,6 +31,12 @@ _METAVARS = {"seed": "S", "threshold": "F", "hps": "N", "max_hps": "N", "users":
              "episodes": "E", "boundary": "area|M|none", "dem": "FILE.tif", "alt_frame": "relative|terrain"}
 
 
+#: ``--dem`` of ``gcs site`` and ``gcs plan`` (the ``[site] dem`` key)
+DEM_FLAG = ("--dem", "site", "dem", str, "ground elevation GeoTIFF, metres above mean sea level, any CRS: the band "
+                                         "and the clearance are then above the ground (default: flat ground at "
+                                         "home's level)")
+
+
 def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
     """Add ``--config`` and the per-parameter flags to a subparser."""
     p.add_argument("--config", metavar="FILE.toml", help="TOML configuration (flags override it)")

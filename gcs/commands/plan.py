@@ -11,7 +11,7 @@ from pathlib import Path
 from ..errors import InputError
 from ..progress import ProgressBar
 from ..wording import count
-from ._common import PLAN_FLAGS, add_config_flags, add_out_flags, add_site_flags, config_from_args
+from ._common import DEM_FLAG, PLAN_FLAGS, add_config_flags, add_out_flags, add_site_flags, config_from_args
 
 FLAGS = PLAN_FLAGS + (
     ("--tails", "swarm", "tails", int, "number of tails K (T-UAVs) besides the head (default 4)"),
@@ -26,8 +26,7 @@ FLAGS = PLAN_FLAGS + (
                                             "obstacles and no-fly zones; a warning gives the share flown outside "
                                             "the area), area, or M = the area grown by M metres; the launch zone "
                                             "around home is always allowed"),
-    ("--dem", "site", "dem", str, "ground elevation GeoTIFF, metres above mean sea level, any CRS: the band and "
-                                  "the clearance are then above the ground (default: flat ground at home's level)"),
+    DEM_FLAG,
     ("--alt-frame", "site", "alt_frame", str, "relative (default: each UAV's altitudes above its own launch spot, "
                                               "MAV_FRAME_GLOBAL_RELATIVE_ALT) or terrain "
                                               "(MAV_FRAME_GLOBAL_TERRAIN_ALT, needs --dem)"),
@@ -161,9 +160,9 @@ def _plan_into(args, cfg, folder):
     site = load_site(args.area, home=args.home, users=cfg.deploy.users, seed=cfg.seed,
                      repair=not args.strict)
     if cfg.site.dem is not None:
-        from ..terrain import attach_terrain, load_terrain
+        from ..terrain import with_dem
         bar.message("reading the DEM")
-        site = attach_terrain(site, load_terrain(cfg.site.dem, site.frame))
+        site = with_dem(site, cfg)
     try:
         site_bytes = Path(args.area).read_bytes()
     except OSError as exc:
