@@ -50,12 +50,14 @@ def _frozen(a, dtype=float) -> np.ndarray:
     return a
 
 
-def served_matrix(users_xy: np.ndarray, stations_m: np.ndarray, d_jm: float) -> np.ndarray:
+def served_matrix(users_xy: np.ndarray, stations_m: np.ndarray, d_jm: float, users_up_m=None) -> np.ndarray:
     """(P, M) bool: GU m is within slant distance ``d_jm`` of a station of HP p, stations (P, S, 3) m.
 
-    GUs stand on the ground (up = 0).  NaN stations serve nobody.
+    GUs stand on the ground: up = 0, or ``users_up_m`` (M,) over terrain (the ground under each GU
+    above home's).  NaN stations serve nobody.
     """
     users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
+    up = np.zeros(len(users)) if users_up_m is None else np.asarray(users_up_m, dtype=float).reshape(-1)
     st = np.asarray(stations_m, dtype=float)
     st = st.reshape(-1, st.shape[-2], 3) if st.ndim >= 2 else st.reshape(-1, 1, 3)
     p, s = st.shape[:2]
@@ -65,23 +67,25 @@ def served_matrix(users_xy: np.ndarray, stations_m: np.ndarray, d_jm: float) -> 
     for a in range(0, p, step):
         c = st[a:a + step]
         d2 = ((c[:, :, None, 0] - users[None, None, :, 0]) ** 2 + (c[:, :, None, 1] - users[None, None, :, 1]) ** 2
-              + c[:, :, None, 2] ** 2)
+              + (c[:, :, None, 2] - up[None, None, :]) ** 2)
         out[a:a + step] = (d2 <= d2max).any(axis=1)
     return out
 
 
-def served_by(users_xy: np.ndarray, stations_m: np.ndarray, d_jm: float):
+def served_by(users_xy: np.ndarray, stations_m: np.ndarray, d_jm: float, users_up_m=None):
     """Who serves each GU: (hp (M,), station (M,), slant_m (M,)) of its nearest station within d_jm.
 
-    ``hp``/``station`` are -1 and ``slant_m`` the least slant distance when nobody serves it.
+    ``hp``/``station`` are -1 and ``slant_m`` the least slant distance when nobody serves it;
+    ``users_up_m`` as in :func:`served_matrix`.
     """
     users = np.asarray(users_xy, dtype=float).reshape(-1, 2)
+    up = np.zeros(len(users)) if users_up_m is None else np.asarray(users_up_m, dtype=float).reshape(-1)
     st = np.asarray(stations_m, dtype=float).reshape(-1, np.asarray(stations_m).shape[-2], 3)
     m = users.shape[0]
     if st.shape[0] == 0 or m == 0:
         return np.full(m, -1), np.full(m, -1), np.full(m, np.inf)
     flat = st.reshape(-1, 3)
-    d = np.sqrt(((flat[:, None, :2] - users[None]) ** 2).sum(axis=2) + flat[:, None, 2] ** 2)
+    d = np.sqrt(((flat[:, None, :2] - users[None]) ** 2).sum(axis=2) + (flat[:, None, 2] - up[None]) ** 2)
     d = np.where(np.isnan(d), np.inf, d)
     best = np.argmin(d, axis=0)
     slant = d[best, np.arange(m)]
@@ -251,17 +255,20 @@ def _pattern_clear(world, top: np.ndarray, planning, a, b, band_m=None) -> np.nd
     pairs = np.column_stack([ii.ravel(), jj.ravel()])
     zz = np.repeat(z, ii.shape[1])
     uniq, inv = np.unique(pairs, axis=0, return_inverse=True)
-    zmin = np.full(len(uniq), np.inf)
+    zmin, zmax = np.full(len(uniq), np.inf), np.full(len(uniq), -np.inf)
     np.minimum.at(zmin, inv.ravel(), zz)
+    np.maximum.at(zmax, inv.ravel(), zz)
     wx, wy = top.shape
     ok = np.ones((nx, ny), dtype=bool)
-    for (di, dj), zlow in zip(uniq, zmin):
+    for (di, dj), zlow, zhigh in zip(uniq, zmin, zmax):
         # planning cube (i, j) -> world cell (di + i, dj + j); outside the world grid is not clear
         sub = np.zeros((nx, ny), dtype=bool)
         i0, i1 = max(0, -di), min(nx, wx - di)
         j0, j1 = max(0, -dj), min(ny, wy - dj)
         if i0 < i1 and j0 < j1:
             sub[i0:i1, j0:j1] = zlow > top[di + i0:di + i1, dj + j0:dj + j1]
+            if world.roof_m is not None:      # over terrain: the move stays under the band's top
+                sub[i0:i1, j0:j1] &= zhigh <= world.roof_m[di + i0:di + i1, dj + j0:dj + j1] + 1e-9
         ok &= sub
     return ok
 
@@ -310,6 +317,7 @@ class FlownCoverage:
     radius_m: float
     fractions: np.ndarray | None = None
     cap_m: float | None = None
+    ground: object = None        # over terrain: (east, north) → the ground under GUs above home's (m)
 
     def offsets(self, pos: np.ndarray, cells=None) -> np.ndarray:
         """(P, U, 3) hover offsets from the HP of every UAV (NaN where the cube cannot be an HP)."""
@@ -329,7 +337,8 @@ class FlownCoverage:
     def covers(self, users_xy, pos, cells=None) -> np.ndarray:
         """(P, M) bool served as flown, :data:`GUARD_M` inside d_jm (and within ``cap_m``)."""
         pos = np.asarray(pos, dtype=float).reshape(-1, 3)
-        out = served_matrix(users_xy, self.stations(pos, cells), self.hover.d_jm - GUARD_M)
+        up = None if self.ground is None else self.ground(*np.asarray(users_xy, dtype=float).reshape(-1, 2).T)
+        out = served_matrix(users_xy, self.stations(pos, cells), self.hover.d_jm - GUARD_M, up)
         if self.cap_m is not None:
             out &= DiscCoverage(self.cap_m).covers(users_xy, pos)
         return out
@@ -338,8 +347,9 @@ class FlownCoverage:
         """Grid-free HP candidates: the translated service discs' centres and pairwise intersections."""
         u = np.asarray(users_xy, dtype=float).reshape(-1, 2)
         st = self.hover.station_m[list(self.hover.servers)]
-        r = ground_radii_m(altitude_m + st[:, 2], self.hover.d_jm - GUARD_M)
+        up = np.zeros(len(u)) if self.ground is None else self.ground(u[:, 0], u[:, 1])
+        r = ground_radii_m(altitude_m + st[None, :, 2] - up[:, None], self.hover.d_jm - GUARD_M)   # (M, S)
         ok = np.isfinite(r)
-        centres = (u[:, None, :] - st[None, ok, :2]).reshape(-1, 2)
-        radii = np.broadcast_to(r[ok], (len(u), int(ok.sum()))).reshape(-1)
+        centres = (u[:, None, :] - st[None, :, :2])[ok]
+        radii = r[ok]
         return np.concatenate([circle_intersections(centres, radii), u])

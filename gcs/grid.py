@@ -48,6 +48,7 @@ PLANNER_BYTES_PER_CUBE = 130                  # measured peak of one QLUTP leg's
 _QUAD_SEGS = 8                                # buffer segments per quarter circle
 _CHUNK = 1 << 17                              # candidate cells tested per vectorised batch
 _EPS = 1e-9
+_FLOOR_ROOM_M = 1e-6                          # a cube centre exactly alt_min above the ground passes
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class Grid:
     z_m: np.ndarray           # (nz,) layer centre altitudes (m above home), ascending
     top_m: np.ndarray         # (nx, ny) ceiling incl. clearance (m); -inf free, +inf no-fly
     blocked: np.ndarray       # (nx, ny, nz) bool, True = cube not to be entered
+    roof_m: np.ndarray | None = None   # (nx, ny) over terrain: the band's top above the cell's lowest ground
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -338,13 +340,19 @@ def build_grid(site, grid_cfg: GridConfig, *, extra_margin_m: float = 0.0, cover
     _raise_ceiling(top, shapes, values, x0, y0, cell)
     if inside is not None:
         _close_outside(top, inside, x0, y0, cell)
+    roof = None
     if ground is not None:
-        clear, floor, _low = ground
+        clear, floor, low = ground
         np.maximum(top, clear + grid_cfg.clearance_m, out=top)
-        np.maximum(top, floor + grid_cfg.alt_min_m - cell / 2, out=top)
-    blocked = top[:, :, None] > (z - cell / 2)[None, None, :]
-    if ground is not None:   # the band's top is above the lowest ground of the cell
-        blocked |= z[None, None, :] > ground[2][:, :, None] + grid_cfg.alt_max_m + _EPS
-    for a in (z, top, blocked):
+        # a cube is free when its centre is alt_min above the cell's highest ground, but a segment over
+        # the cell must be: its ceiling for segments is the band's floor itself (less a rounding room)
+        band_floor = floor + grid_cfg.alt_min_m
+        blocked = np.maximum(top, band_floor - cell / 2)[:, :, None] > (z - cell / 2)[None, None, :]
+        np.maximum(top, band_floor - _FLOOR_ROOM_M, out=top)
+        roof = low + grid_cfg.alt_max_m       # the band's top above the lowest ground of the cell
+        blocked |= z[None, None, :] > roof[:, :, None] + _EPS
+    else:
+        blocked = top[:, :, None] > (z - cell / 2)[None, None, :]
+    for a in (z, top, blocked) + (() if roof is None else (roof,)):
         a.setflags(write=False)
-    return Grid(x0=float(x0), y0=float(y0), cell_m=float(cell), z_m=z, top_m=top, blocked=blocked)
+    return Grid(x0=float(x0), y0=float(y0), cell_m=float(cell), z_m=z, top_m=top, blocked=blocked, roof_m=roof)

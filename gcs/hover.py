@@ -26,8 +26,10 @@ def hover_of(cfg: PlanConfig, formation: Formation) -> HoverFormation:
                            a2g_max_distance_m(cfg.radio))
 
 
-def coverage_model(cfg: PlanConfig, hover: HoverFormation, head_alt_m: float, fractions=None) -> FlownCoverage:
-    """The as-flown coverage model of a plan; ``--radius`` above what the link model serves is refused."""
+def coverage_model(cfg: PlanConfig, hover: HoverFormation, head_alt_m: float, fractions=None,
+                   ground=None) -> FlownCoverage:
+    """The as-flown coverage model of a plan; ``--radius`` above what the link model serves is refused.
+    ``ground`` (over terrain): the ground under the GUs above home's, for their slant distances."""
     r_s = nominal_radius_m(hover, head_alt_m)
     cap = cfg.radio.radius_m
     if cap is not None and cap > r_s + 1e-6:
@@ -35,7 +37,7 @@ def coverage_model(cfg: PlanConfig, hover: HoverFormation, head_alt_m: float, fr
                           f"r_s = {r_s:.1f} m with the head hovering at {head_alt_m:g} m (the tails' A2G discs, "
                           f"d_jm = {hover.d_jm:.1f} m, around stations within r_ij - margin = {hover.reach_m:.1f} m); "
                           "drop --radius, or change the radio parameters")
-    return FlownCoverage(hover, r_s if cap is None else float(cap), fractions, cap)
+    return FlownCoverage(hover, r_s if cap is None else float(cap), fractions, cap, ground)
 
 
 @dataclass(frozen=True)

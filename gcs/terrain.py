@@ -78,6 +78,53 @@ class Terrain:
         a, b, c, d, e_, f = self._inverse
         return a * x + b * y + c - 0.5, d * x + e_ * y + f - 0.5
 
+    def line_params(self, p, q, step_m: float | None = None) -> np.ndarray:
+        """Parameters 0 … 1 along the ground track p → q where it crosses a line joining pixel centres
+        (between two, the bilinear ground is one piece: a quadratic along the track), with every
+        ≤ ``step_m`` of the track's length and height change when given."""
+        p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+        ts = [np.array([0.0, 1.0])]
+        if step_m is not None:
+            rise = abs(float(q[2] - p[2])) if len(p) > 2 else 0.0
+            m = max(1, int(math.ceil(max(math.hypot(*(q - p)[:2]), rise) / step_m)))
+            ts.append(np.arange(m + 1) / m)
+        if not np.allclose(p[:2], q[:2]):
+            col, row = self.pixel_of(np.array([p[0], q[0]]), np.array([p[1], q[1]]))
+            for a in (col, row):
+                if a[1] != a[0]:
+                    lines = np.arange(np.ceil(min(a)), np.floor(max(a)) + 1.0)
+                    ts.append((lines - a[0]) / (a[1] - a[0]))
+        return np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+
+    def keeps_band(self, p, q, lo_m: float, hi_m: float, clearance_m: float) -> bool:
+        """The straight segment p → q (east, north, up above home's ground) stays ``lo_m`` … ``hi_m`` above
+        the ground below each of its points and ``clearance_m`` from the ground around it.
+
+        Per bilinear piece (:meth:`line_params`) the ground lies between the piece's four pixel values;
+        the clearance takes the highest pixel within it (+ a pixel diagonal) of the whole ground track.
+        False where the DEM has no value."""
+        p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+        t = self.line_params(p, q)
+        tm = 0.5 * (t[:-1] + t[1:])
+        col, row = self.pixel_of(p[0] + tm * (q[0] - p[0]), p[1] + tm * (q[1] - p[1]))
+        rows, cols = self.values.shape
+        if col.min() < -0.5 or row.min() < -0.5 or col.max() > cols - 0.5 or row.max() > rows - 0.5:
+            return False
+        c0 = np.clip(np.floor(col).astype(int), 0, max(cols - 2, 0))
+        r0 = np.clip(np.floor(row).astype(int), 0, max(rows - 2, 0))
+        c1, r1 = np.minimum(c0 + 1, cols - 1), np.minimum(r0 + 1, rows - 1)
+        v = np.stack([self.values[r0, c0], self.values[r0, c1], self.values[r1, c0], self.values[r1, c1]])
+        if not np.isfinite(v).all():
+            return False
+        z = p[2] + t * (q[2] - p[2])
+        z_lo, z_hi = np.minimum(z[:-1], z[1:]), np.maximum(z[:-1], z[1:])
+        top, bottom = v.max(axis=0) - self.home_amsl_m, v.min(axis=0) - self.home_amsl_m
+        if np.any(z_lo < top + lo_m - 1e-6) or np.any(z_hi > bottom + hi_m + 1e-6):
+            return False
+        line = shapely.LineString([p[:2], q[:2]]) if not np.allclose(p[:2], q[:2]) else shapely.Point(p[:2])
+        return bool(z.min() >= self.highest_under_m(line.buffer(clearance_m) if clearance_m > 0 else line)
+                    + clearance_m - 1e-6)
+
     def ground_m(self, east, north) -> np.ndarray:
         """Ground relative to home's ground (m), bilinear."""
         return self.elevation_m(east, north) - self.home_amsl_m
@@ -120,9 +167,12 @@ class Terrain:
 
     def highest_under_m(self, footprint) -> float:
         """Highest ground relative to home under a footprint (pixel centres within a pixel diagonal of it)."""
-        flat = self.centres_m.reshape(-1, 2)
-        d = shapely.distance(footprint, shapely.points(flat))
-        vals = self.values.reshape(-1)[(d <= self.pixel_diag_m) & np.isfinite(self.values.reshape(-1))]
+        flat, r = self.centres_m.reshape(-1, 2), self.pixel_diag_m
+        x0, y0, x1, y1 = footprint.bounds
+        near = np.flatnonzero((flat[:, 0] >= x0 - r) & (flat[:, 0] <= x1 + r) & (flat[:, 1] >= y0 - r)
+                              & (flat[:, 1] <= y1 + r) & np.isfinite(self.values.reshape(-1)))
+        d = shapely.distance(footprint, shapely.points(flat[near]))
+        vals = self.values.reshape(-1)[near[d <= r]]
         c = footprint.representative_point()
         g = float(self.ground_m(c.x, c.y)[0])
         return max(g, float(vals.max() - self.home_amsl_m)) if vals.size else g
@@ -181,6 +231,14 @@ def with_dem(site, cfg):
     if cfg.site.dem is None:
         return site
     return attach_terrain(site, load_terrain(cfg.site.dem, site.frame))
+
+
+def users_ground_m(site) -> np.ndarray:
+    """(M,) ground under every GU relative to home's ground (zeros on flat ground)."""
+    users = np.asarray(site.users, dtype=float).reshape(-1, 2)
+    if site.terrain is None or len(users) == 0:
+        return np.zeros(len(users))
+    return site.terrain.ground_m(users[:, 0], users[:, 1])
 
 
 def spot_ground_m(site, spots_m) -> np.ndarray:

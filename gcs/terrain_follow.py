@@ -51,7 +51,7 @@ def followed_flight(site, spot_m, written: np.ndarray, at_spot, step_m: float = 
     xy, agl, mid_xy, mid_agl, first = [verts[:1, :2]], [verts[:1, 2]], [], [], 0
     t = site.terrain
     for k, (p, q) in enumerate(zip(verts[:-1], verts[1:])):
-        tt = _leg_params(t, p, q, step_m)
+        tt = t.line_params(p, q, step_m)
         ts, tm = tt[1:], 0.5 * (tt[:-1] + tt[1:])
         xy.append(p[:2] + ts[:, None] * (q[:2] - p[:2]))
         agl.append(p[2] + ts * (q[2] - p[2]))
@@ -69,21 +69,6 @@ def followed_flight(site, spot_m, written: np.ndarray, at_spot, step_m: float = 
     pts = np.column_stack([xy, z])
     pts.setflags(write=False)
     return FollowedFlight(pts, agl, chord, slice(first, last + 1))
-
-
-def _leg_params(terrain, p, q, step_m: float) -> np.ndarray:
-    """Sample parameters 0 … 1 of a leg: every ≤ step_m of its ground track and of its height change, and
-    every crossing of a line joining pixel centres, so that the ground between two samples is one bilinear
-    piece (a quadratic along the leg: its largest gap from the chord is at the midpoint)."""
-    m = max(1, int(math.ceil(max(math.hypot(*(q - p)[:2]), abs(q[2] - p[2])) / step_m)))
-    ts = [np.arange(m + 1) / m]
-    if not np.allclose(p[:2], q[:2]):
-        col, row = terrain.pixel_of(np.array([p[0], q[0]]), np.array([p[1], q[1]]))
-        for a in (col, row):
-            if a[1] != a[0]:
-                lines = np.arange(np.ceil(min(a)), np.floor(max(a)) + 1.0)
-                ts.append((lines - a[0]) / (a[1] - a[0]))
-    return np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
 
 
 def check_clearance(site, flight: FollowedFlight, clearance_m: float, uav: str) -> None:

@@ -64,7 +64,8 @@ def served(plan):
     order = list(plan.hp_order)
     cells = None if (dep.cells < 0).any() else dep.cells[order]
     stations = dep.model.stations(dep.hps_m[order], cells)
-    hp, st, slant = served_by(plan.site.users, stations, hover.d_jm - GUARD_M)
+    from .terrain import users_ground_m
+    hp, st, slant = served_by(plan.site.users, stations, hover.d_jm - GUARD_M, users_ground_m(plan.site))
     sysids = np.array(plan.formation.sysids)[list(hover.servers)]
     return (np.where(hp >= 0, hp + 1, 0), np.where(st >= 0, sysids[np.maximum(st, 0)], 0), slant), stations
 

@@ -111,7 +111,9 @@ def served_users(d: PlanData) -> Served:
     m = len(users)
     if len(stations) == 0:
         return Served(np.zeros(m, bool), np.zeros(m, int), np.full(m, np.inf), stations, np.zeros(0, int), d_jm)
-    slant = np.sqrt(((stations[:, None, :2] - users[None]) ** 2).sum(axis=2) + stations[:, None, 2] ** 2)
+    from ..terrain import users_ground_m
+    up = users_ground_m(d.site)            # GUs stand on the ground (over terrain: the DEM's)
+    slant = np.sqrt(((stations[:, None, :2] - users[None]) ** 2).sum(axis=2) + (stations[:, None, 2] - up[None]) ** 2)
     best = np.argmin(slant, axis=0)
     dist = slant[best, np.arange(m)]
     ok = np.asarray(a2g_rate_bps(dist, radio)) >= radio.rate_threshold_bps

@@ -67,7 +67,9 @@ def flown_tour(vg: VisibilityGraph, launch_m, hps_m, z_m: float) -> FlownTour:
 class ExactClearance:
     """Exact clearance test of segments against the site's prisms (footprint × height) and no-fly zones."""
 
-    def __init__(self, site, world: Grid, clearance_m: float):
+    def __init__(self, site, world: Grid, clearance_m: float, band_m: tuple[float, float] | None = None):
+        self.terrain = getattr(site, "terrain", None)   # the ground: the band above it and its clearance
+        self.band_m = band_m if band_m is not None else (float(clearance_m), np.inf)
         self.shapes = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
         self.tops = np.array([o.height_m for o in site.obstacles] + [np.inf] * len(site.nofly), dtype=float)
         self.tree = shapely.STRtree(self.shapes) if self.shapes else None
@@ -75,13 +77,17 @@ class ExactClearance:
 
     def segment_is_clear(self, p, q) -> bool:
         """Segment p → q stays in the world grid's band and box and keeps the clearance horizontally
-        from every footprint standing within the clearance of its lowest point and every no-fly zone."""
+        from every footprint standing within the clearance of its lowest point and every no-fly zone;
+        over terrain, it also keeps ``band_m`` above the ground below it and the clearance from the
+        ground around it (:meth:`gcs.terrain.Terrain.keeps_band`)."""
         w = self.world
         p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
         if min(p[2], q[2]) < float(w.z_m[0]) - 1e-6 or max(p[2], q[2]) > float(w.z_m[-1]) + 1e-6:
             return False
         x1, y1 = w.x0 + w.shape[0] * w.cell_m, w.y0 + w.shape[1] * w.cell_m
         if not all(w.x0 <= e <= x1 and w.y0 <= n <= y1 for e, n in (p[:2], q[:2])):
+            return False
+        if self.terrain is not None and not self.terrain.keeps_band(p, q, *self.band_m, self.clearance_m):
             return False
         if self.tree is None:
             return True

@@ -12,7 +12,11 @@ A straight segment p → q (local metres: east, north, up) is clear iff
    including cells it only touches along an edge or at a corner (a closed supercover,
    the conservative form of the Amanatides–Woo traversal) — the segment's **lowest**
    altitude over that square is **strictly above** ``top_m`` of the cell, and the cell
-   is inside the grid (``margin_m`` can demand more: altitude > top_m + margin_m).
+   is inside the grid (``margin_m`` can demand more: altitude > top_m + margin_m);
+3. over terrain (``roof_m``), the segment's **highest** altitude over each such square is at
+   most ``roof_m`` of the cell (the band's top above its lowest ground).  Over terrain
+   ``top_m`` holds the band's floor above the cell's highest ground itself, while a cube is
+   free when its *centre* is that high, so no point of a segment dips below the band.
 
 The lowest altitude over a cell is reached where the segment enters or leaves it, so
 the check evaluates the segment only at its ends and at its crossings of the grid lines
@@ -114,7 +118,9 @@ def segment_is_clear(grid: Grid, p, q, *, margin_m: float = 0.0, band_m: tuple[f
     nx, ny = grid.top_m.shape
     if ii.min() < 0 or jj.min() < 0 or ii.max() >= nx or jj.max() >= ny:
         return False
-    return bool(np.all(z[:, None] > grid.top_m[ii, jj] + margin_m))
+    if not np.all(z[:, None] > grid.top_m[ii, jj] + margin_m):
+        return False
+    return grid.roof_m is None or bool(np.all(z[:, None] <= grid.roof_m[ii, jj] + 1e-9))
 
 
 def _collinear(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> bool:
