@@ -1,6 +1,7 @@
 """Benchmark: `gcs plan` at scale — 1,000 GUs in the paper's area, 3,000 GUs and the 6 km site (issue 13).
 
-Run from the repository root:  ``python bench/bench_scale.py [--repeat 1]``
+Run from the repository root:  ``python bench/bench_scale.py [--repeat 1] [--json bench/results/scale.json]``
+(the README's table is rendered from that file by ``python docs/trajectory_tables.py``).
 
 Sites (``gcs.scenario.paper_scenario``, seed 1, written to a temporary folder):
 
@@ -8,8 +9,7 @@ Sites (``gcs.scenario.paper_scenario``, seed 1, written to a temporary folder):
 * ``6 km, 3,000 GUs``: a 6 km × 6 km area, 3,000 GUs, 400 buildings;
 * ``6 km site, 300 GUs``: the issue's 6 km × 6 km site with 300 GUs (more than one battery: sorties).
 
-Each is planned with the defaults (``python -m gcs plan --area SITE --out DIR --json``, plus
-``--max-hps 100`` on the 6 km areas, which need more than the default 20 HPs) in a
+Each is planned with the defaults (``python -m gcs plan --area SITE --out DIR --json``) in a
 fresh process; the wall time (best of ``--repeat``) and the child's CPU time (user + system:
 the work itself, whatever else shares the cores) are printed with what the plan reports:
 HPs, coverage, the HP search's method, its lower bound and gap, its own time, and the sorties.
@@ -32,10 +32,13 @@ sys.path.insert(0, str(ROOT))
 
 from gcs.scenario import dumps_geojson, paper_scenario  # noqa: E402
 
-SITES = (        # name, scenario, extra flags (a 6 km area needs more than the default 20 HPs)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import write_json  # noqa: E402
+
+SITES = (        # name, scenario, extra flags
     ("paper area, 1,000 GUs", dict(users=1000, seed=1), ()),
-    ("6 km, 3,000 GUs", dict(users=3000, seed=1, side_m=6000.0, buildings=400), ("--max-hps", "100")),
-    ("6 km site, 300 GUs", dict(users=300, seed=1, side_m=6000.0, buildings=400), ("--max-hps", "100")),
+    ("6 km, 3,000 GUs", dict(users=3000, seed=1, side_m=6000.0, buildings=400), ()),
+    ("6 km site, 300 GUs", dict(users=300, seed=1, side_m=6000.0, buildings=400), ()),
 )
 
 
@@ -59,8 +62,11 @@ def plan_once(site: Path, out: Path, flags=()) -> tuple[float, float, dict]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
     args = ap.parse_args()
-    print(f"load average before: {' '.join(f'{x:.1f}' for x in os.getloadavg())} (2 cores)")
+    load_before = os.getloadavg()
+    rows = []
+    print(f"load average before: {' '.join(f'{x:.1f}' for x in load_before)} (2 cores)")
     print(f"{'site':<24} {'plan wall s':>11} {'CPU s':>6} {'HPs':>4} {'coverage':>8} {'search':<26} {'bound':>5} "
           f"{'gap':>5} {'search s':>8} {'sorties':>7}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -73,7 +79,14 @@ def main() -> None:
             sorties = s.get("sorties", {}).get("count", 1)
             print(f"{name:<24} {wall:>11.1f} {cpu:>6.1f} {s['hps']:>4} {s['coverage_rate']:>8.3f} {h.get('method', '-'):<26} "
                   f"{h.get('lower_bound', '-'):>5} {h.get('gap', 0):>5.2f} {h.get('seconds', 0):>8.1f} {sorties:>7}")
-    print(f"load average after:  {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+            rows.append({"site": name, "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "hps": s["hps"],
+                         "coverage_rate": s["coverage_rate"], "method": h.get("method"),
+                         "lower_bound": h.get("lower_bound"), "gap": h.get("gap"),
+                         "search_s": h.get("seconds"), "sorties": sorties, "flags": list(flags)})
+    load_after = os.getloadavg()
+    print(f"load average after:  {' '.join(f'{x:.1f}' for x in load_after)}")
+    write_json(args.json, {"sites": rows, "repeat": args.repeat, "load_before": [round(x, 2) for x in load_before],
+                           "load_after": [round(x, 2) for x in load_after]})
 
 
 if __name__ == "__main__":

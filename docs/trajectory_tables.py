@@ -11,6 +11,7 @@ picks a renderer below, which reads only its source file under ``bench/results/`
   fig5                                    ``gcs experiment trajectory --out bench/results/fig5`` (trajectory.csv)
   route-bound                             ``python bench/bench_route_bound.py > bench/results/route_bound.txt`` (its printed output)
   sweep-speedup                           ``python bench/bench_experiments.py --json bench/results/sweep.json``
+  scale                                   ``python bench/bench_scale.py --json bench/results/scale.json``
 """
 
 from __future__ import annotations
@@ -159,8 +160,24 @@ def sweep_speedup() -> str:
     return "\n".join(out)
 
 
+def scale() -> str:
+    r = _json("scale.json")
+    lo = min(min(r["load_before"]), min(r["load_after"]))
+    hi = max(max(r["load_before"]), max(r["load_after"]))
+    out = [f"`gcs plan` with the defaults, fresh process, best of {r['repeat']} (load average {lo:.1f}–{hi:.1f} on "
+           "the 2 cores while measured: prefer the CPU time):", "",
+           "| site | plan wall | CPU | HPs | coverage | HP search | lower bound | gap | search | sorties |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for s in r["sites"]:
+        flags = f" (`{' '.join(s['flags'])}`)" if s["flags"] else ""
+        out.append(f"| {s['site']}{flags} | {s['wall_s']:.1f} s | {s['cpu_s']:.1f} s | {s['hps']} | "
+                   f"{s['coverage_rate']:.3f} | {s['method']} | {s['lower_bound']} | {s['gap']:.2f} | "
+                   f"{s['search_s']:.1f} s | {s['sorties']} |")
+    return "\n".join(out)
+
+
 RENDERERS = {"qlearning-methods": qlearning_methods, "fig4": fig4,
-             "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup}
+             "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup, "scale": scale}
 _BLOCK = re.compile(r"(<!-- generated:([\w-]+) -->\n)(.*?)(<!-- /generated:\2 -->)", re.S)
 
 

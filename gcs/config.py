@@ -80,7 +80,7 @@ class DeployConfig:
 
     threshold: float = _spec(0.9, lo=0.0, hi=1.0, lo_open=True, doc="Υ_Th: required coverage rate")
     hps: int | None = _spec(None, lo=1, hi=1000, optional=True, doc="fixed number of HPs N (default: fewest)")
-    max_hps: int = _spec(20, lo=1, hi=1000, doc="largest N tried when searching the fewest HPs")
+    max_hps: int = _spec(200, lo=1, hi=1000, doc="largest N a plan may use (the fewest HPs found do not depend on it)")
     method: str = _spec("exact", choices=("kmeans", "greedy", "exact"),
                         doc="HP selection method (kmeans = the paper's Algorithm 1)")
     n_init: int = _spec(10, lo=1, hi=1000, doc="K-means restarts")

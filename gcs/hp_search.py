@@ -16,7 +16,9 @@ Within **one** time budget for the whole search (``deploy.time_limit_s``):
    steps) raises it, starting from u_m = 1 / (largest candidate serving m);
 3. **exact** where tractable (at most :data:`MILP_NONZEROS` incidences): the integer
    programme of :func:`gcs.deploy_methods.exact_fewest` (HiGHS) with the time left,
-   which proves the optimum or returns its incumbent and dual bound.
+   which proves the optimum or returns its incumbent and dual bound; its bound on the
+   number of HPs does not depend on ``deploy.max_hps`` (:data:`MILP_ROW_BOUND`), so the
+   HPs chosen do not either (the cap only refuses a plan that needs more).
 
 The result says what was achieved: proven optimal (bound = HPs), or the heuristic's
 HPs with its gap (HPs − bound) / HPs against the bound; when the budget runs out
@@ -37,6 +39,10 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 
 #: largest integer programme attempted (incidences of the reduced coverage matrix)
 MILP_NONZEROS = 400_000
+#: the MILP's bound on the number of HPs is the larger of this and the heuristic's cover (which holds the
+#: optimum), never ``--max-hps``: HiGHS breaks ties among equal optima differently under another bound, so
+#: a bound from the user's cap made the chosen HPs depend on it (20 keeps the choices made before)
+MILP_ROW_BOUND = 20
 #: subgradient iterations at most for the bound
 BOUND_ITERATIONS = 400
 
@@ -350,7 +356,10 @@ def fewest_cover(sets, need: int, n_max: int, budget: Budget, progress: Progress
     if a.nnz <= MILP_NONZEROS and not budget.expired():
         # tractable: the integer programme also serves the most GUs among the fewest HPs
         say(f"HP search: exact set cover (≤ {budget.remaining():.0f} s)", 2, 3)
-        x, opt, dual = milp_fewest(a, need, n_max, budget.remaining())
+        row = max(MILP_ROW_BOUND, upper) if heur is not None else n_max
+        x, opt, dual = milp_fewest(a, need, row, budget.remaining())
+        if x is not None and len(x) > n_max:         # an incumbent above --max-hps (the heuristic's is not)
+            x, opt = None, False
         if x is not None and (chosen is None or len(x) <= len(chosen)):
             chosen, method = [int(v) for v in x], "exact (MILP)"
         if opt:

@@ -93,3 +93,33 @@ def test_the_search_shows_its_progress_stage_by_stage(monkeypatch):
     for stage in ("HP search: greedy + local search", "HP search: lower bound (LP relaxation)"):
         assert stage in stages
     assert seen[-1] == ("HP search", 3, 3)
+
+
+def _tied_instance(seed: int):
+    """Discs of 3 to 6 GUs of 40 on a line, many candidates alike: several covers of the fewest HPs."""
+    rng = np.random.default_rng(seed)
+    m, c = 40, 120
+    start = rng.integers(0, m - 3, size=c)
+    width = rng.integers(3, 7, size=c)
+    sets = np.zeros((c, m), dtype=bool)
+    for k, (a, w) in enumerate(zip(start, width)):
+        sets[k, a:a + w] = True
+    return sp.csr_matrix(sets, dtype=np.float64), int(np.ceil(0.9 * m))
+
+
+def test_the_hps_chosen_do_not_depend_on_the_cap():
+    moved = 0
+    for seed in range(8):
+        sets, need = _tied_instance(seed)
+        # HiGHS alone picks another optimum under another bound on the number of HPs …
+        raw = {cap: tuple(hs.milp_fewest(sets, need, cap, 10.0)[0]) for cap in (12, 20, 100, 1000)}
+        moved += len(set(raw.values())) > 1
+        # … the search does not: the same HPs whatever --max-hps, as long as they fit under it
+        runs = {cap: hs.fewest_cover(sets, need, cap, hs.Budget(30.0)) for cap in (12, 20, 100, 1000)}
+        chosen = {cap: tuple(c) for cap, (c, _r) in runs.items()}
+        assert len(set(chosen.values())) == 1, (seed, chosen)
+        assert all(r.optimal for _c, r in runs.values())
+        fewest = len(chosen[20])
+        too_few, report = hs.fewest_cover(sets, need, fewest - 1, hs.Budget(30.0))
+        assert too_few is None and report.lower_bound >= fewest
+    assert moved > 0, "no instance where HiGHS's choice depends on the bound: the test shows nothing"

@@ -23,7 +23,7 @@ from sitl_mock.testing import fleet
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 GEOD = Geod(ellps="WGS84")
-SIX_KM = ["--cell", "40", "--planner", "exact", "--max-hps", "40", "--quiet"]
+SIX_KM = ["--cell", "40", "--planner", "exact", "--quiet"]   # the default --max-hps plans it
 
 
 def _usable_s(template: str = "coverage-hover", endurance_s: float | None = None) -> float:
