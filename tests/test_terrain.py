@@ -273,6 +273,14 @@ def test_alt_frame_terrain_over_the_ridge_keeps_clear_of_the_building_along_the_
                         *BAND, "--alt-frame", "terrain")
     assert rc == 0, err
     assert clearance_violations(d / "t", site, dem_file) == []
+    # and every two UAVs, each following the ground along its legs, keep the minimum separation
+    from scipy.spatial import cKDTree
+    flown = [sampled_m(f, dem_file, 1.0) for f in flights_amsl(d / "t", dem_file).values()]
+    assert len(flown) == 5
+    for i in range(len(flown)):
+        for j in range(i + 1, len(flown)):
+            sep = float(cKDTree(flown[j]).query(flown[i])[0].min())
+            assert sep >= 10.0 - 1.0, (i, j, sep)        # 1 m: the samples are 1 m apart
 
 
 def test_the_review_checks_a_terrain_plan_against_its_dem_and_draws_the_ground(ridge_case, tmp_path):
