@@ -46,6 +46,7 @@ from .route import Route, exact_flight, plan_route
 from .sorties import SortieModel, SortieSplit, split_sorties
 from .site import Site
 from .terrain import grounded, spot_ground_m, uav_mission
+from .terrain_follow import check_terrain_flights
 from .swarm import (Formation, best_launch_bearing_deg, build_formation, check_separation, formation_radius_m,
                     head_alt_range_m, hover_tracks, launch_spots, swarm_paths)
 from .trajectory.search import cube_graph, distances_from, pairwise_costs
@@ -183,6 +184,11 @@ def _planning_grid(site: Site, cfg: PlanConfig, formation: Formation, limits,
 
 
 
+def _users_ground(site: Site):
+    """Over terrain, the ground under GUs above home's (their slant distances start there)."""
+    return None if site.terrain is None else site.terrain.ground_m
+
+
 def _reachable(grid: Grid, home: tuple[int, int, int]) -> Grid:
     """``grid`` with every cube the head cannot reach from ``home`` marked blocked, so that no HP
     is chosen in a pocket walled in by obstacles or no-fly zones."""
@@ -210,7 +216,7 @@ def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m:
     named = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
             [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
     tree = shapely.STRtree([g for g, _ in named]) if named else None
-    exact = ExactClearance(site, world, clearance_m)
+    exact = ExactClearance(site, world, clearance_m, band)
 
     def accept(spots: np.ndarray) -> str | None:
         pts = shapely.points(np.asarray(spots, dtype=float))
@@ -241,7 +247,7 @@ def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearan
     (:class:`gcs.trajectory.flown.ExactClearance`: the routes flown on the exact geometry)."""
     shapes = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
              [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
-    exact = ExactClearance(site, world, clearance_m)
+    exact = ExactClearance(site, world, clearance_m, band)
     for u, path in enumerate(paths):
         for p, q in zip(path[:-1], path[1:]):
             if np.allclose(p[:2], q[:2]):          # climb or descent: a vertical column
@@ -332,7 +338,8 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
     tick = (lambda d, t: progress("route", d, t)) if progress else None
     if dep is None:
         reach = _reachable(planning, home)
-        model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
+        model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)),
+                               ground=_users_ground(site))
         dep = select_hps(site.users, reach, model, hover_alt, cfg.deploy, cfg.seed, progress=progress)
     nodes = np.vstack([np.asarray(home, dtype=np.int64).reshape(1, 3), dep.cells])
     labels = ("home",) + tuple(f"HP {i}" for i in range(1, dep.n_hps + 1))
@@ -407,7 +414,8 @@ def _same_hps_one_level(dep: Deployment, cfg, world, planning: Grid, home, k0: i
     e, n, u = planning.centre(flat[:, 0], flat[:, 1], flat[:, 2])
     if not np.allclose(np.column_stack([e, n, u]), dep.hps_m, atol=1e-6):
         return None
-    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)))
+    model = coverage_model(cfg, hover, hover_alt, station_fractions(world, reach, hover, _band(cfg)),
+                           ground=_users_ground(site))
     if dep.offsets_m is None or not np.allclose(model.offsets(dep.hps_m, flat), dep.offsets_m, equal_nan=True):
         return None
     flat.setflags(write=False)
@@ -420,6 +428,10 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
     if cfg.site.alt_frame == "terrain" and site.terrain is None:
         raise ConfigError("site.alt_frame (--alt-frame) = 'terrain' needs a DEM (--dem FILE.tif): the altitudes "
                           "above the ground below each waypoint come from it")
+    if cfg.site.alt_frame == "terrain" and autopilot == "px4":
+        raise ConfigError("site.alt_frame (--alt-frame) = 'terrain' cannot be flown by PX4: its mission protocol "
+                          "refuses MAV_FRAME_GLOBAL_TERRAIN_ALT items (MAV_MISSION_UNSUPPORTED_FRAME); use "
+                          "--alt-frame relative, which keeps the band above the DEM as well")
     formation = build_formation(cfg.swarm, cfg.grid, a2a_range_m(cfg.radio))
     hover = hover_of(cfg, formation)
     limits = plan_limits(site, cfg, formation)
@@ -448,6 +460,7 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
                                                            planning, home, hover, hover_alt, progress, dep=same)
         else:   # over terrain: the lowest level, from the hover layer up, over which the plan succeeds
             levels = [float(z) for z in planning.z_m if z >= hover_alt]
+            first = unsafe = None      # the lowest level's reason, and the first level refused as unsafe
             for n, level in enumerate(levels):
                 try:
                     planning = _planning_grid(site, cfg, formation, limits, single_alt_m=level)
@@ -457,10 +470,15 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
                     hover_alt = level
                     break
                 except (PlanningError, _LevelSafetyError) as exc2:
+                    why = f"at {level:g} m: {exc2}"
+                    first = first or why
+                    unsafe = unsafe or (why if isinstance(exc2, SafetyError) else None)
                     if n == len(levels) - 1:
-                        kind = SafetyError if isinstance(exc2, SafetyError) else type(exc2)
+                        kind = SafetyError if isinstance(exc2, SafetyError) or unsafe else type(exc2)
+                        more = unsafe if unsafe not in (None, first) else (why if n else None)
                         raise kind(f"over the terrain no single cruise level from {levels[0]:g} to "
-                                   f"{levels[-1]:g} m above home works; at {level:g} m: {exc2}") from None
+                                   f"{levels[-1]:g} m above home works; {first}"
+                                   + (f"; {more}" if more else "")) from None
     notes = boundary_notes(site, [p for s in sorties for p in s.paths_m], limits[1])
     return SwarmPlan(site, cfg, template, autopilot, formation, world, planning, dep, dep.radius_m, hover_alt,
                      spots, sorties, split, limits[1], notes, hover)
@@ -525,6 +543,8 @@ def _fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, ro
                 if rtl:
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
             verify_flights(site, world, formation, paths, cfg.grid.clearance_m, _band(cfg))
+            if cfg.site.alt_frame == "terrain":   # flown following the ground: rechecked as flown
+                sep = check_terrain_flights(site, cfg, formation, spots, tracks)
             check_inside(paths, fence, [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
             check_endurance(formation, paths, template, len(group))
             fences = tuple(build_fence(p, spots[u], float(tracks[u][0, 2]), exclusions, cfg.fence, cfg.grid)

@@ -277,49 +277,13 @@ def mission_altitudes(site, track_m: np.ndarray, ground_m: float, alt_frame: str
     return track, at_spot, home
 
 
-def check_terrain_following(site, spot_m, written: np.ndarray, at_spot, clearance_m: float, uav: str,
-                            step_m: float = 2.0) -> None:
-    """``--alt-frame terrain``: the autopilot holds the altitude above the ground *along* each leg, not a
-    straight line; sample that profile (ground + the interpolated height above it) every ≤ ``step_m``
-    and refuse a leg within ``clearance_m`` of an obstacle prism or below the clearance above ground."""
-    from .errors import SafetyError
-
-    e0, n0 = (float(v) for v in spot_m)
-    verts = np.vstack([[e0, n0, at_spot[0]], written, [e0, n0, at_spot[1]]])
-    tree = shapely.STRtree([o.footprint for o in site.obstacles]) if site.obstacles else None
-    for p, q in zip(verts[:-1], verts[1:]):
-        m = max(1, int(math.ceil(math.hypot(*(q - p)[:2]) / step_m)))
-        t = np.linspace(0.0, 1.0, m + 1)
-        xy = p[:2] + t[:, None] * (q[:2] - p[:2])
-        agl = p[2] + t * (q[2] - p[2])
-        if agl.min() < clearance_m - 1e-6:
-            raise SafetyError(f"{uav}: a terrain-following leg comes {agl.min():.1f} m above the ground, inside "
-                              f"the {clearance_m:g} m clearance")
-        if tree is None:
-            continue
-        z = site.terrain.ground_m(xy[:, 0], xy[:, 1]) + agl
-        pts = shapely.points(xy)
-        hit_p, hit_o = tree.query(pts, predicate="dwithin", distance=clearance_m)
-        if not len(hit_p):
-            continue
-        tops = np.array([site.obstacles[k].height_m for k in hit_o])
-        dh = shapely.distance(pts[hit_p], np.array([site.obstacles[k].footprint for k in hit_o]))
-        d = np.hypot(dh, np.maximum(0.0, z[hit_p] - tops))
-        if d.min() < clearance_m - 1e-6:
-            k = int(np.argmin(d))
-            raise SafetyError(f"{uav}: with --alt-frame terrain a leg following the ground comes {d[k]:.1f} m "
-                              f"from obstacle feature {site.obstacles[hit_o[k]].index}, inside the "
-                              f"{clearance_m:g} m clearance; use --alt-frame relative")
-
-
 def uav_mission(site, cfg, spot, ground_m, track, hp_vertices, template, autopilot, uav, rtl, rtl_from=None):
     """One UAV's mission, altitudes relative to its own launch spot (or above terrain, gcs/terrain.py)."""
     from .mission.build import FRAME, build_mission, mavlink2
 
     written, at_spot, home_alt = mission_altitudes(site, track, ground_m, cfg.site.alt_frame)
     frame_id = FRAME
-    if cfg.site.alt_frame == "terrain":
+    if cfg.site.alt_frame == "terrain":     # checked as flown by gcs/terrain_follow.py
         frame_id = mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT
-        check_terrain_following(site, spot, written, at_spot, cfg.grid.clearance_m, uav)
     return build_mission(site.frame, spot, written, hp_vertices, template, autopilot, uav=uav, rtl=rtl,
                          rtl_from=rtl_from, frame_id=frame_id, spot_alts_m=at_spot, home_alt_m=home_alt)

@@ -209,8 +209,27 @@ def test_on_a_slope_the_stacked_levels_keep_their_separation_whatever_each_spots
             assert d >= 10.0 - 1.0, (i, j, d)
 
 
+def least_separation_m(flights: dict, dem: Path) -> float:
+    """Least distance between any two UAVs' flights sampled every metre (nearest samples)."""
+    from scipy.spatial import cKDTree
+    flown = [sampled_m(f, dem, 1.0) for f in flights.values()]
+    return min(float(cKDTree(flown[j]).query(flown[i])[0].min())
+               for i in range(len(flown)) for j in range(i + 1, len(flown)))
+
+
+def as_terrain_following(flights: dict, dem: Path) -> dict:
+    """The same items written as heights above the ground below each (frame 10), flown following the ground."""
+    out = {}
+    for k, f in flights.items():
+        v = f["vertices"]
+        out[k] = {**f, "terrain_agl": v[:, 2] - sample_dem(dem, v[:, :2])}
+    return out
+
+
 def test_alt_frame_terrain_writes_terrain_frame_items_above_the_ground_below(tmp_path):
-    dem_file = write_dem(tmp_path / "hill.tif", hill(), crs="EPSG:4326")
+    # a slope: along every leg the ground is linear, so following it flies the planned straight legs (a
+    # curved ground may bring stacked UAVs together: the ridge test below); the written heights differ
+    dem_file = write_dem(tmp_path / "slope.tif", slope(grade=0.06), crs="EPSG:4326")
     site = write_site(tmp_path / "s.geojson", obstacles=())
     rc, _out, err = run("plan", "--area", str(site), "--dem", str(dem_file), "--out", str(tmp_path / "p"), "--quiet",
                         "--alt-min", "60", "--alt-max", "250", "--alt-frame", "terrain")
@@ -221,12 +240,23 @@ def test_alt_frame_terrain_writes_terrain_frame_items_above_the_ground_below(tmp
         assert {int(r[2]) for r in nav} == {10}              # MAV_FRAME_GLOBAL_TERRAIN_ALT
         assert min(float(r[10]) for r in nav if int(r[3]) != 21) >= 60.0 - 10.0 - TOL_M
     assert clearance_violations(tmp_path / "p", site, dem_file) == []
+    # every two UAVs, each following the ground along its legs, keep the minimum separation (1 m: the samples)
+    assert least_separation_m(flights_amsl(tmp_path / "p", dem_file), dem_file) >= 10.0 - 1.0
 
 
 def test_alt_frame_terrain_needs_a_dem(tmp_path):
     site = write_site(tmp_path / "s.geojson", obstacles=())
     rc, _out, err = run("plan", "--area", str(site), "--out", str(tmp_path / "p"), "--alt-frame", "terrain")
     assert rc == 2 and err.count("\n") == 1 and "needs a DEM (--dem FILE.tif)" in err
+
+
+def test_alt_frame_terrain_for_px4_is_refused_up_front(tmp_path):
+    dem = write_dem(tmp_path / "slope.tif", slope())
+    site = write_site(tmp_path / "s.geojson", obstacles=())
+    rc, _out, err = run("plan", "--area", str(site), "--dem", str(dem), "--out", str(tmp_path / "p"),
+                        "--autopilot", "px4", "--alt-frame", "terrain")
+    assert rc == 2 and err.count("\n") == 1 and "MAV_MISSION_UNSUPPORTED_FRAME" in err, err
+    assert "--alt-frame relative" in err and not (tmp_path / "p").exists()
 
 
 def test_the_dem_may_come_from_the_config_file(tmp_path):
@@ -267,20 +297,17 @@ def test_a_file_that_is_not_a_geotiff_is_refused_in_one_line(tmp_path):
         load_terrain(bad, load_site(write_site(tmp_path / "s.geojson")).frame)
 
 
-def test_alt_frame_terrain_over_the_ridge_keeps_clear_of_the_building_along_the_ground_following_legs(ridge_case):
+def test_alt_frame_terrain_over_the_ridge_is_refused_where_the_ground_following_legs_converge(ridge_case):
     d, site, dem_file = ridge_case
     rc, _out, err = run("plan", "--area", str(site), "--dem", str(dem_file), "--out", str(d / "t"), "--quiet",
                         *BAND, "--alt-frame", "terrain")
-    assert rc == 0, err
-    assert clearance_violations(d / "t", site, dem_file) == []
-    # and every two UAVs, each following the ground along its legs, keep the minimum separation
-    from scipy.spatial import cKDTree
-    flown = [sampled_m(f, dem_file, 1.0) for f in flights_amsl(d / "t", dem_file).values()]
-    assert len(flown) == 5
-    for i in range(len(flown)):
-        for j in range(i + 1, len(flown)):
-            sep = float(cKDTree(flown[j]).query(flown[i])[0].min())
-            assert sep >= 10.0 - 1.0, (i, j, sep)        # 1 m: the samples are 1 m apart
+    assert rc == 1 and err.count("\n") == 1 and "each following the ground, come" in err, err
+    assert "swarm.min_separation_m = 10 m" in err and not (d / "t").exists()
+    # warranted: the relative plan's items (the same route), written as heights above the ground below
+    # and flown following the ground over the 130 m ridge, bring two UAVs within a few metres
+    fl = flights_amsl(d / "p", dem_file)
+    assert least_separation_m(fl, dem_file) >= 10.0 - 1.0             # as planned (frame 3): kept
+    assert least_separation_m(as_terrain_following(fl, dem_file), dem_file) < 10.0 - 1.0
 
 
 def test_the_review_checks_a_terrain_plan_against_its_dem_and_draws_the_ground(ridge_case, tmp_path):
