@@ -29,6 +29,7 @@ from .mission.templates import MissionTemplate
 from .route import Route
 from .site import Site
 from .terrain import grounded, spot_ground_m, uav_mission
+from .terrain_follow import check_terrain_flights
 from .swarm import (Formation, best_launch_bearing_deg, check_separation, hover_tracks, launch_spots,
                     swarm_paths)
 from .trajectory.flown import ExactClearance
@@ -57,7 +58,7 @@ def _spot_ok(site: Site, world: Grid, formation: Formation, tracks, clearance_m:
     named = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
             [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
     tree = shapely.STRtree([g for g, _ in named]) if named else None
-    exact = ExactClearance(site, world, clearance_m)
+    exact = ExactClearance(site, world, clearance_m, band)
 
     def accept(spots: np.ndarray) -> str | None:
         pts = shapely.points(np.asarray(spots, dtype=float))
@@ -92,7 +93,7 @@ def verify_flights(site: Site, world: Grid, formation: Formation, paths, clearan
     shapes = [(o.footprint, f"obstacle feature {o.index}") for o in site.obstacles] + \
              [(z.footprint, f"no-fly feature {z.index}") for z in site.nofly]
     footprints = np.array([shape for shape, _ in shapes], dtype=object)
-    exact = ExactClearance(site, world, clearance_m)
+    exact = ExactClearance(site, world, clearance_m, band)
     for u, path in enumerate(paths):
         path = np.asarray(path, dtype=float)
         column = np.all(np.isclose(path[:-1, :2], path[1:, :2]), axis=1)     # np.allclose, row by row
@@ -207,6 +208,8 @@ def fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, rou
                 if rtl:
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
             verify_flights(site, world, formation, paths, cfg.grid.clearance_m, cruise_band(cfg))
+            if cfg.site.alt_frame == "terrain":   # flown following the ground: rechecked as flown
+                sep = check_terrain_flights(site, cfg, formation, spots, tracks)
             check_inside(paths, fence, [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
             check_endurance(formation, paths, template, len(group))
             fences = tuple(build_fence(p, spots[u], float(tracks[u][0, 2]), exclusions, cfg.fence, cfg.grid)

@@ -53,11 +53,7 @@ class Terrain:
         """DEM (m AMSL) at local points, bilinear between pixel centres; TerrainError outside or on nodata."""
         e = np.atleast_1d(np.asarray(east, dtype=float))
         n = np.atleast_1d(np.asarray(north, dtype=float))
-        lon, lat = self._frame.to_geodetic(e, n)
-        x, y = self._to_dem.transform(np.atleast_1d(lon), np.atleast_1d(lat))
-        a, b, c, d, e_, f = self._inverse
-        col = a * x + b * y + c - 0.5
-        row = d * x + e_ * y + f - 0.5
+        col, row = self.pixel_of(e, n)
         rows, cols = self.values.shape
         c0 = np.clip(np.floor(col).astype(int), 0, max(cols - 2, 0))
         r0 = np.clip(np.floor(row).astype(int), 0, max(rows - 2, 0))
@@ -69,10 +65,65 @@ class Terrain:
         outside = (col < -0.5) | (col > cols - 0.5) | (row < -0.5) | (row > rows - 0.5) | ~np.isfinite(z)
         if outside.any():
             k = int(np.flatnonzero(outside)[0])
+            lon, lat = self._frame.to_geodetic(e[k:k + 1], n[k:k + 1])
             raise TerrainError(f"{self.path}: the DEM has no elevation at east {e[k]:.1f}, north {n[k]:.1f} m "
                                f"(lon {float(np.atleast_1d(lon)[k]):.7f}, lat {float(np.atleast_1d(lat)[k]):.7f}); "
                                "give a DEM covering the whole flight (area, launch zone and margins)")
         return z
+
+    def pixel_of(self, east, north) -> tuple[np.ndarray, np.ndarray]:
+        """(col, row) of local points in pixel-centre units: the bilinear pieces meet where they are integers."""
+        lon, lat = self._frame.to_geodetic(np.atleast_1d(east), np.atleast_1d(north))
+        x, y = self._to_dem.transform(np.atleast_1d(lon), np.atleast_1d(lat))
+        a, b, c, d, e_, f = self._inverse
+        return a * x + b * y + c - 0.5, d * x + e_ * y + f - 0.5
+
+    def line_params(self, p, q, step_m: float | None = None) -> np.ndarray:
+        """Parameters 0 … 1 along the ground track p → q where it crosses a line joining pixel centres
+        (between two, the bilinear ground is one piece: a quadratic along the track), with every
+        ≤ ``step_m`` of the track's length and height change when given."""
+        p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+        ts = [np.array([0.0, 1.0])]
+        if step_m is not None:
+            rise = abs(float(q[2] - p[2])) if len(p) > 2 else 0.0
+            m = max(1, int(math.ceil(max(math.hypot(*(q - p)[:2]), rise) / step_m)))
+            ts.append(np.arange(m + 1) / m)
+        if not np.allclose(p[:2], q[:2]):
+            col, row = self.pixel_of(np.array([p[0], q[0]]), np.array([p[1], q[1]]))
+            for a in (col, row):
+                if a[1] != a[0]:
+                    lines = np.arange(np.ceil(min(a)), np.floor(max(a)) + 1.0)
+                    ts.append((lines - a[0]) / (a[1] - a[0]))
+        return np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+
+    def keeps_band(self, p, q, lo_m: float, hi_m: float, clearance_m: float) -> bool:
+        """The straight segment p → q (east, north, up above home's ground) stays ``lo_m`` … ``hi_m`` above
+        the ground below each of its points and ``clearance_m`` from the ground around it.
+
+        Per bilinear piece (:meth:`line_params`) the ground lies between the piece's four pixel values;
+        the clearance takes the highest pixel within it (+ a pixel diagonal) of the whole ground track.
+        False where the DEM has no value."""
+        p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+        t = self.line_params(p, q)
+        tm = 0.5 * (t[:-1] + t[1:])
+        col, row = self.pixel_of(p[0] + tm * (q[0] - p[0]), p[1] + tm * (q[1] - p[1]))
+        rows, cols = self.values.shape
+        if col.min() < -0.5 or row.min() < -0.5 or col.max() > cols - 0.5 or row.max() > rows - 0.5:
+            return False
+        c0 = np.clip(np.floor(col).astype(int), 0, max(cols - 2, 0))
+        r0 = np.clip(np.floor(row).astype(int), 0, max(rows - 2, 0))
+        c1, r1 = np.minimum(c0 + 1, cols - 1), np.minimum(r0 + 1, rows - 1)
+        v = np.stack([self.values[r0, c0], self.values[r0, c1], self.values[r1, c0], self.values[r1, c1]])
+        if not np.isfinite(v).all():
+            return False
+        z = p[2] + t * (q[2] - p[2])
+        z_lo, z_hi = np.minimum(z[:-1], z[1:]), np.maximum(z[:-1], z[1:])
+        top, bottom = v.max(axis=0) - self.home_amsl_m, v.min(axis=0) - self.home_amsl_m
+        if np.any(z_lo < top + lo_m - 1e-6) or np.any(z_hi > bottom + hi_m + 1e-6):
+            return False
+        line = shapely.LineString([p[:2], q[:2]]) if not np.allclose(p[:2], q[:2]) else shapely.Point(p[:2])
+        return bool(z.min() >= self.highest_under_m(line.buffer(clearance_m) if clearance_m > 0 else line)
+                    + clearance_m - 1e-6)
 
     def ground_m(self, east, north) -> np.ndarray:
         """Ground relative to home's ground (m), bilinear."""
@@ -116,9 +167,12 @@ class Terrain:
 
     def highest_under_m(self, footprint) -> float:
         """Highest ground relative to home under a footprint (pixel centres within a pixel diagonal of it)."""
-        flat = self.centres_m.reshape(-1, 2)
-        d = shapely.distance(footprint, shapely.points(flat))
-        vals = self.values.reshape(-1)[(d <= self.pixel_diag_m) & np.isfinite(self.values.reshape(-1))]
+        flat, r = self.centres_m.reshape(-1, 2), self.pixel_diag_m
+        x0, y0, x1, y1 = footprint.bounds
+        near = np.flatnonzero((flat[:, 0] >= x0 - r) & (flat[:, 0] <= x1 + r) & (flat[:, 1] >= y0 - r)
+                              & (flat[:, 1] <= y1 + r) & np.isfinite(self.values.reshape(-1)))
+        d = shapely.distance(footprint, shapely.points(flat[near]))
+        vals = self.values.reshape(-1)[near[d <= r]]
         c = footprint.representative_point()
         g = float(self.ground_m(c.x, c.y)[0])
         return max(g, float(vals.max() - self.home_amsl_m)) if vals.size else g
@@ -172,6 +226,21 @@ def attach_terrain(site, terrain: Terrain):
     return dataclasses.replace(site, obstacles=obstacles, terrain=terrain)
 
 
+def with_dem(site, cfg):
+    """The site over ``cfg.site.dem`` (``--dem``) when one is given, else the site unchanged."""
+    if cfg.site.dem is None:
+        return site
+    return attach_terrain(site, load_terrain(cfg.site.dem, site.frame))
+
+
+def users_ground_m(site) -> np.ndarray:
+    """(M,) ground under every GU relative to home's ground (zeros on flat ground)."""
+    users = np.asarray(site.users, dtype=float).reshape(-1, 2)
+    if site.terrain is None or len(users) == 0:
+        return np.zeros(len(users))
+    return site.terrain.ground_m(users[:, 0], users[:, 1])
+
+
 def spot_ground_m(site, spots_m) -> np.ndarray:
     """(K+1,) ground of each launch spot relative to home's ground (zeros on flat ground)."""
     spots = np.asarray(spots_m, dtype=float).reshape(-1, 2)
@@ -208,49 +277,13 @@ def mission_altitudes(site, track_m: np.ndarray, ground_m: float, alt_frame: str
     return track, at_spot, home
 
 
-def check_terrain_following(site, spot_m, written: np.ndarray, at_spot, clearance_m: float, uav: str,
-                            step_m: float = 2.0) -> None:
-    """``--alt-frame terrain``: the autopilot holds the altitude above the ground *along* each leg, not a
-    straight line; sample that profile (ground + the interpolated height above it) every ≤ ``step_m``
-    and refuse a leg within ``clearance_m`` of an obstacle prism or below the clearance above ground."""
-    from .errors import SafetyError
-
-    e0, n0 = (float(v) for v in spot_m)
-    verts = np.vstack([[e0, n0, at_spot[0]], written, [e0, n0, at_spot[1]]])
-    tree = shapely.STRtree([o.footprint for o in site.obstacles]) if site.obstacles else None
-    for p, q in zip(verts[:-1], verts[1:]):
-        m = max(1, int(math.ceil(math.hypot(*(q - p)[:2]) / step_m)))
-        t = np.linspace(0.0, 1.0, m + 1)
-        xy = p[:2] + t[:, None] * (q[:2] - p[:2])
-        agl = p[2] + t * (q[2] - p[2])
-        if agl.min() < clearance_m - 1e-6:
-            raise SafetyError(f"{uav}: a terrain-following leg comes {agl.min():.1f} m above the ground, inside "
-                              f"the {clearance_m:g} m clearance")
-        if tree is None:
-            continue
-        z = site.terrain.ground_m(xy[:, 0], xy[:, 1]) + agl
-        pts = shapely.points(xy)
-        hit_p, hit_o = tree.query(pts, predicate="dwithin", distance=clearance_m)
-        if not len(hit_p):
-            continue
-        tops = np.array([site.obstacles[k].height_m for k in hit_o])
-        dh = shapely.distance(pts[hit_p], np.array([site.obstacles[k].footprint for k in hit_o]))
-        d = np.hypot(dh, np.maximum(0.0, z[hit_p] - tops))
-        if d.min() < clearance_m - 1e-6:
-            k = int(np.argmin(d))
-            raise SafetyError(f"{uav}: with --alt-frame terrain a leg following the ground comes {d[k]:.1f} m "
-                              f"from obstacle feature {site.obstacles[hit_o[k]].index}, inside the "
-                              f"{clearance_m:g} m clearance; use --alt-frame relative")
-
-
 def uav_mission(site, cfg, spot, ground_m, track, hp_vertices, template, autopilot, uav, rtl, rtl_from=None):
     """One UAV's mission, altitudes relative to its own launch spot (or above terrain, gcs/terrain.py)."""
     from .mission.build import FRAME, build_mission, mavlink2
 
     written, at_spot, home_alt = mission_altitudes(site, track, ground_m, cfg.site.alt_frame)
     frame_id = FRAME
-    if cfg.site.alt_frame == "terrain":
+    if cfg.site.alt_frame == "terrain":     # checked as flown by gcs/terrain_follow.py
         frame_id = mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT
-        check_terrain_following(site, spot, written, at_spot, cfg.grid.clearance_m, uav)
     return build_mission(site.frame, spot, written, hp_vertices, template, autopilot, uav=uav, rtl=rtl,
                          rtl_from=rtl_from, frame_id=frame_id, spot_alts_m=at_spot, home_alt_m=home_alt)

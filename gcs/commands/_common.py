@@ -20,7 +20,8 @@ PLAN_FLAGS: tuple[tuple[str, str | None, str, type, str], ...] = (
     ("--threshold", "deploy", "threshold", float, "required coverage rate Υ_Th, 0-1 (default 0.9)"),
     ("--hps", "deploy", "hps", int, "use N hovering points (kmeans: N clusters; greedy/exact: at most N, an HP "
                                     "adding no GU is not flown; default: the fewest reaching Υ_Th)"),
-    ("--max-hps", "deploy", "max_hps", int, "largest number of HPs a plan may use (default 20)"),
+    ("--max-hps", "deploy", "max_hps", int, "largest number of HPs a plan may use (default 200; the fewest found do not "
+                                              "depend on it)"),
     ("--hp-method", "deploy", "method", str, "HP selection: exact (default, fewest HPs), greedy, or kmeans "
                                              "(the paper's Algorithm 1)"),
     ("--users", "deploy", "users", int, "generate N GUs (seeded Poisson point process) when the site has none"),
@@ -29,6 +30,12 @@ PLAN_FLAGS: tuple[tuple[str, str | None, str, type, str], ...] = (
 
 _METAVARS = {"seed": "S", "threshold": "F", "hps": "N", "max_hps": "N", "users": "N", "tails": "K",
              "episodes": "E", "boundary": "area|M|none", "dem": "FILE.tif", "alt_frame": "relative|terrain"}
+
+
+#: ``--dem`` of ``gcs site`` and ``gcs plan`` (the ``[site] dem`` key)
+DEM_FLAG = ("--dem", "site", "dem", str, "ground elevation GeoTIFF, metres above mean sea level, any CRS: the band "
+                                         "and the clearance are then above the ground (default: flat ground at "
+                                         "home's level)")
 
 
 def add_config_flags(p: argparse.ArgumentParser, flags=PLAN_FLAGS) -> None:
