@@ -29,7 +29,8 @@ import shapely
 
 from .config import ARDUPILOT_FENCE_MARGIN_M
 from .site import Site
-from .swarm import Formation, segment_distance_m
+from .separation import segment_distance_m
+from .swarm import Formation
 
 #: points of a whole flight that a vehicle off its spot displaces: ground, column top, first slot point
 DISPLACED_POINTS = 3
