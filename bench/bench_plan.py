@@ -15,6 +15,10 @@ For each site it prints
 * **warm**: ``gcs.cli.main(["plan", …])`` in this process after one warm-up run, best of
   ``--repeat`` (what a long-lived caller pays), and the Python-level peak allocation of one
   run (tracemalloc: numpy arrays and Python objects; GEOS's C heap is not traced).
+
+The child processes run without ``PYTHONDONTWRITEBYTECODE`` (a warm bytecode cache, as an
+installed gcs has; the first cold run writes it).  ``--json PATH`` also writes the figures there
+(``bench/results/plan.json`` is what the README's table is rendered from).
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _results import write_json  # noqa: E402
 from gcs.cli import main  # noqa: E402
 
 SITES = (
@@ -45,6 +50,7 @@ SITES = (
 def cold_run(site: Path, flags: tuple[str, ...], out: Path) -> tuple[float, float]:
     """(wall seconds, peak RSS MiB) of one ``python -m gcs plan`` child process."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     cmd = [sys.executable, "-m", "gcs", "plan", "--area", str(site), "--out", str(out), "--quiet", *flags]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -83,9 +89,13 @@ def traced_peak_mib(site: Path, flags: tuple[str, ...], out: Path) -> float:
 def main_bench(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per measurement (best is reported)")
+    ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
+    load0 = os.getloadavg()
     print(f"gcs plan end to end — Python {platform.python_version()}, {platform.machine()}, "
-          f"{os.cpu_count()} CPUs, best of {args.repeat}")
+          f"{os.cpu_count()} CPUs, best of {args.repeat}; load average {', '.join(f'{x:.2f}' for x in load0)}")
+    result = {"python": platform.python_version(), "cpus": os.cpu_count(), "repeat": args.repeat,
+              "load_average_before": [round(x, 2) for x in load0], "sites": []}
     print(f"{'site':<10} {'cold s':>7} {'peak RSS MiB':>13} {'warm s':>7} {'traced peak MiB':>16}")
     with tempfile.TemporaryDirectory(prefix="bench_plan.") as tmp:
         for name, site, flags in SITES:
@@ -99,6 +109,12 @@ def main_bench(argv=None) -> int:
             traced = traced_peak_mib(site, flags, out)
             print(f"{name:<10} {min(c[0] for c in cold):7.2f} {max(c[1] for c in cold):13.0f} "
                   f"{min(warm):7.2f} {traced:16.1f}")
+            result["sites"].append({"site": name, "cold_s": round(min(c[0] for c in cold), 3),
+                                    "peak_rss_mib": round(max(c[1] for c in cold)),
+                                    "warm_s": round(min(warm), 3), "traced_peak_mib": round(traced, 1)})
+    result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    print(f"load average now {', '.join(f'{x:.2f}' for x in result['load_average_after'])}")
+    write_json(args.json, result)
     return 0
 
 

@@ -9,8 +9,21 @@ Prints, best and median of ``--repeat`` fresh ``python -m gcs`` processes (wall 
 * ``gcs plan`` on ``examples/paper_site.geojson`` with the defaults, after one warm-up run so that
   numba's on-disk cache of the compiled kernels is warm (target <= 0.6 s);
 
-then where that plan's start-up goes: the top-level packages by import time (``python -X importtime``)
-and the machine's load average, since other work on the machine slows every figure.
+then what it is made of, each in fresh processes too:
+
+* ``floor: numpy scipy.sparse numba shapely pyproj pymavlink``: importing just the third-party
+  packages a plan cannot do without (numpy; scipy.sparse for dijkstra; numba for QLUTP*'s kernels;
+  shapely and pyproj for the geometry; pymavlink's enums for the mission items), the floor under
+  any ``gcs plan`` built on them;
+* ``all of a plan's imports``: every module ``gcs plan`` imports, before it plans anything;
+
+and the top-level packages by import time (``python -X importtime``) and the machine's load
+average, since other work on the machine slows every figure.
+
+Python's bytecode cache is warm too: the warm-up run is made without ``PYTHONDONTWRITEBYTECODE``
+(which some shells and CI set), so that gcs's own modules are not recompiled from source in every
+run, as they are not for an installed gcs.  ``--json PATH`` also writes the figures there
+(``bench/results/startup.json`` is what the README's table is rendered from).
 """
 
 from __future__ import annotations
@@ -26,9 +39,18 @@ import tempfile
 import time
 from pathlib import Path
 
+from _results import write_json
+
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+ENV.pop("PYTHONDONTWRITEBYTECODE", None)        # a warm bytecode cache, as an installed gcs has
+#: the third-party imports no gcs plan can do without (see the module doc)
+FLOOR = ("import numpy, scipy.sparse, numba, shapely, pyproj; "
+         "from pymavlink.dialects.v20 import ardupilotmega")
+#: every module a default gcs plan imports before it plans (gcs.commands.plan imports the rest lazily)
+PLAN_IMPORTS = ("import gcs.cli, gcs.commands.plan, gcs.plan, gcs.site, gcs.writer, gcs.output, "
+                "gcs.mission.templates")
 
 
 def wall(cmd: list[str]) -> float:
@@ -57,9 +79,13 @@ def import_times(cmd: list[str]) -> list[tuple[str, float]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5, help="fresh processes per figure (default 5)")
+    ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args()
+    load0 = os.getloadavg()
     print(f"machine: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, Python "
-          f"{platform.python_version()}; load average {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+          f"{platform.python_version()}; load average {', '.join(f'{x:.2f}' for x in load0)}")
+    result = {"python": platform.python_version(), "cpus": os.cpu_count(), "repeat": args.repeat,
+              "load_average_before": [round(x, 2) for x in load0], "cases": []}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "plan"
         gcs = [sys.executable, "-m", "gcs"]
@@ -68,16 +94,25 @@ def main() -> None:
         cases = [("python -c pass", [sys.executable, "-c", "pass"], None),
                  ("gcs --version", [*gcs, "--version"], None),
                  ("gcs --help", [*gcs, "--help"], 0.3),
+                 ("floor: numpy scipy.sparse numba shapely pyproj pymavlink", [sys.executable, "-c", FLOOR], None),
+                 ("all of a plan's imports", [sys.executable, "-c", PLAN_IMPORTS], None),
                  ("gcs plan, paper example, warm JIT cache", plan, 0.6)]
-        print(f"{'what':<42} {'best':>7} {'median':>7}  target")
+        print(f"{'what':<58} {'best':>7} {'median':>7}  target")
         for name, cmd, target in cases:
             times = [wall(cmd) for _ in range(args.repeat)]
             best, med = min(times), statistics.median(times)
             verdict = "" if target is None else f"<= {target:g} s: {'met' if best <= target else 'NOT met'}"
-            print(f"{name:<42} {best:>6.3f}s {med:>6.3f}s  {verdict}")
+            print(f"{name:<58} {best:>6.3f}s {med:>6.3f}s  {verdict}")
+            result["cases"].append({"what": name, "best_s": round(best, 4), "median_s": round(med, 4),
+                                    "target_s": target})
         print("import time of that plan run, by top-level package (self time, s):")
         tops = import_times(plan[1:])
         print("  " + ", ".join(f"{k} {v:.3f}" for k, v in tops[:10]) + f"; all imports {sum(v for _, v in tops):.3f}")
+    result["imports_s"] = [[k, round(v, 4)] for k, v in tops[:10]]
+    result["imports_total_s"] = round(sum(v for _, v in tops), 4)
+    result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    print(f"load average now {', '.join(f'{x:.2f}' for x in result['load_average_after'])}")
+    write_json(args.json, result)
 
 
 if __name__ == "__main__":

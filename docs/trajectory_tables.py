@@ -11,6 +11,8 @@ picks a renderer below, which reads only its source file under ``bench/results/`
   fig5                                    ``gcs experiment trajectory --out bench/results/fig5`` (trajectory.csv)
   route-bound                             ``python bench/bench_route_bound.py > bench/results/route_bound.txt`` (its printed output)
   sweep-speedup                           ``python bench/bench_experiments.py --json bench/results/sweep.json``
+  startup                                 ``python bench/bench_startup.py --repeat 5 --json bench/results/startup.json``
+                                          and ``python bench/bench_plan.py --repeat 3 --json bench/results/plan.json``
 """
 
 from __future__ import annotations
@@ -159,8 +161,40 @@ def sweep_speedup() -> str:
     return "\n".join(out)
 
 
+#: issue 11's reference: the paper site's cold plan time before it (idle machine); its target is 1.5x that
+PLAN_BEFORE_ISSUE_11_S = 0.72
+
+
+def _load(d: dict) -> str:
+    return f"load average {d['load_average_before'][0]:.2f} → {d['load_average_after'][0]:.2f} (1 min)"
+
+
+def startup() -> str:
+    """Issue 10's start-up figures and issue 11's plan time, from bench_startup.py and bench_plan.py."""
+    s, p = _json("startup.json"), _json("plan.json")
+    out = ["| fresh process | best | median | target |", "|---|---|---|---|"]
+    for d in s["cases"]:
+        name, t = d["what"], d["target_s"]
+        verdict = f"≤ {t:g} s: {'met' if d['best_s'] <= t else '**not met**'}" if t is not None else ""
+        out.append(f"| {name} | {d['best_s']:.3f} s | {d['median_s']:.3f} s | {verdict} |")
+    imports = ", ".join(f"{k} {v:.3f}" for k, v in s["imports_s"][:6])
+    out += ["", f"`python bench/bench_startup.py --repeat {s['repeat']}` ({s['cpus']} CPUs, Python {s['python']}, "
+            f"{_load(s)}). Import self time of that plan run by package: {imports} s; all imports "
+            f"{s['imports_total_s']:.3f} s.", "",
+            "| `gcs plan` | cold: fresh process | peak RSS | warm: in-process | traced peak |", "|---|---|---|---|---|"]
+    target = 1.5 * PLAN_BEFORE_ISSUE_11_S
+    for d in p["sites"]:
+        site = d["site"]
+        note = (f" (issue 11: ≤ 1.5 × {PLAN_BEFORE_ISSUE_11_S:g} s = {target:.2f} s: "
+                f"{'met' if d['cold_s'] <= target else '**not met**'})" if site == "paper" else "")
+        out.append(f"| {site} | {d['cold_s']:.2f} s{note} | {d['peak_rss_mib']} MiB | {d['warm_s']:.2f} s | "
+                   f"{d['traced_peak_mib']:.1f} MiB |")
+    out += ["", f"`python bench/bench_plan.py --repeat {p['repeat']}`, best of {p['repeat']} ({_load(p)})."]
+    return "\n".join(out)
+
+
 RENDERERS = {"qlearning-methods": qlearning_methods, "fig4": fig4,
-             "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup}
+             "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup, "startup": startup}
 _BLOCK = re.compile(r"(<!-- generated:([\w-]+) -->\n)(.*?)(<!-- /generated:\2 -->)", re.S)
 
 
