@@ -19,7 +19,10 @@ For each site it prints
 
 The machine's load average is printed before and after: on a shared machine the CPU times are
 the figures to compare.  ``python bench/bench_plan.py --repeat 3 > bench/results/bench_plan.txt``
-keeps the output that ``docs/trajectory_tables.py`` renders into the README.
+keeps the printed output; ``--json PATH`` also writes the figures there (``bench/results/plan.json``
+is what ``docs/trajectory_tables.py`` renders into the README).  The child processes run without
+``PYTHONDONTWRITEBYTECODE`` (a warm bytecode cache, as an installed gcs has; the first cold run
+writes it).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _results import write_json  # noqa: E402
 from gcs.cli import main  # noqa: E402
 
 SITES = (
@@ -50,6 +54,7 @@ SITES = (
 def cold_run(site: Path, flags: tuple[str, ...], out: Path) -> tuple[float, float, float]:
     """(wall seconds, peak RSS MiB, CPU seconds) of one ``python -m gcs plan`` child process."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     cmd = [sys.executable, "-m", "gcs", "plan", "--area", str(site), "--out", str(out), "--quiet", *flags]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -101,7 +106,11 @@ def _load() -> str:
 def main_bench(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per measurement (best is reported)")
+    ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
+    load0 = os.getloadavg()
+    result = {"python": platform.python_version(), "cpus": os.cpu_count(), "repeat": args.repeat,
+              "tree": _tree(), "load_average_before": [round(x, 2) for x in load0], "sites": []}
     print(f"gcs plan end to end — Python {platform.python_version()}, {platform.machine()}, "
           f"{os.cpu_count()} CPUs, best of {args.repeat}")
     print(f"tree: {_tree()}")
@@ -121,7 +130,15 @@ def main_bench(argv=None) -> int:
             print(f"{name:<10} {min(c[0] for c in cold):7.2f} {min(c[2] for c in cold):11.2f} "
                   f"{max(c[1] for c in cold):13.0f} {min(w[0] for w in warm):7.2f} {min(w[1] for w in warm):11.2f} "
                   f"{traced:16.1f}")
+            result["sites"].append({"site": name, "cold_s": round(min(c[0] for c in cold), 3),
+                                    "cold_cpu_s": round(min(c[2] for c in cold), 3),
+                                    "peak_rss_mib": round(max(c[1] for c in cold)),
+                                    "warm_s": round(min(w[0] for w in warm), 3),
+                                    "warm_cpu_s": round(min(w[1] for w in warm), 3),
+                                    "traced_peak_mib": round(traced, 1)})
+    result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     print(f"load average after: {_load()}")
+    write_json(args.json, result)
     return 0
 
 
