@@ -147,29 +147,29 @@ def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int
 
 # ------------------------------------------------------------------ the flown route on the exact geometry (issue 14)
 
-_CUTS_M = (0.0, 60.0, 120.0, 200.0, 300.0)   # how far along the tour the formation's track starts / ends
-_MAX_CUT_TRIES = 60
-_MAX_TRIES = 90
+_CUTS_M = (0.0, 40.0, 80.0, 120.0, 160.0, 220.0, 300.0)   # where along the tour the formation's track starts / ends
+_MAX_TRIES = 40          # flights checked in full (``fly``) before keeping the grid's
+_MAX_SCREENED = 3000     # candidates screened for the launch row's columns
 
 
-def _cut_candidates(tour, spots, z: float, formation, k0: int) -> list:
-    """Candidate flights of one tour from the head's spot: its track cut at every pair of distances."""
-    from .trajectory.flown import cut_tour
-    out = []
-    for a in _CUTS_M:
-        for b in _CUTS_M:
-            cut = cut_tour(tour, spots[0], a, b)
-            if cut is None:
-                continue
-            track, hp_vertex = cut
-            head = np.vstack([[*spots[0], z], track, [*spots[0], z]])
-            head_m = float(np.linalg.norm(np.diff(head[:, :2], axis=0), axis=1).sum())
-            tails_m = sum(float(np.hypot(*(spots[u] - track[0, :2] - formation.offsets_m[u, :2])) +
-                                np.hypot(*(spots[u] - track[-1, :2] - formation.offsets_m[u, :2])))
-                          for u in range(formation.size))
-            out.append((round(head_m / tour.length_m, 4), tails_m, k0 + len(out), tour.order, track, hp_vertex,
-                        spots))
-    return out
+def _columns_clear(track, spots, formation) -> bool:
+    """Whether every UAV's level flight (transit out, shifted track, transit back) keeps the separation
+    horizontally from the climb column of every higher UAV (the pairs the levels do not separate;
+    :mod:`gcs.swarm`).  A cheap screen before the full check: the hover moves are left out."""
+    up = formation.offsets_m[:, 2]
+    xy = np.asarray(track, dtype=float)[:, :2]
+    for i in range(formation.size):
+        higher = spots[up > up[i] + 1e-9]
+        if not len(higher):
+            continue
+        poly = np.vstack([spots[i], xy + formation.offsets_m[i, :2], spots[i]])
+        p, d = poly[:-1], np.diff(poly, axis=0)
+        rel = higher[:, None, :] - p[None]
+        t = np.clip(np.einsum("hkc,kc->hk", rel, d) / np.maximum(np.einsum("kc,kc->k", d, d), 1e-12), 0.0, 1.0)
+        gap = np.hypot(*(rel - t[..., None] * d[None]).transpose(2, 0, 1))
+        if gap.min() < formation.min_separation_m + 1e-3:
+            return False
+    return True
 
 
 def _reversed(tour):
@@ -185,15 +185,18 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     """Fly ``route``'s HPs on the exact geometry (:mod:`gcs.trajectory.flown`) when the flight checks out.
 
     For every launch-row bearing (or the configured spots), the exact shortest closed tour from the
-    head's launch spot through the HPs at the HP level; the formation's track is that tour less its
-    first and last few metres (the transits from and to the launch row then run along it).  Candidates
-    are tried shortest head flight first; ``fly(route, spots)`` checks a candidate like every flight
-    (clearance on the true obstacles, separation, A2A at launch, boundary, endurance) and raises
-    PlanningError to refuse it.  Returns ``fly``'s result for the first accepted one, or None.
+    head's launch spot through the HPs at the HP level, either way round; the formation's track is
+    that tour less its first and last few metres, joined to the launch row by straight transits
+    (:func:`gcs.trajectory.flown.cut_tour`).  Candidates are ordered by the head's flown length over
+    its bound, then the head's length; those whose climb columns the lower UAVs' level flights pass
+    too close to are screened out (:func:`_columns_clear`).  ``fly(route, spots)`` checks a candidate
+    like every flight (clearance on the true obstacles, separation, A2A at launch, boundary,
+    endurance) and raises PlanningError to refuse it.  Returns ``fly``'s result for the first
+    accepted one, or None (the grid's flight is kept).
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import cruise_zones, flown_tour
+    from .trajectory.flown import cruise_zones, cut_tour, flown_tour
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -204,37 +207,32 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     except (ValueError, PlanningError):
         return None
     fixed = cfg.swarm.launch_spots_m is not None or cfg.swarm.launch_bearing_deg is not None
-    candidates, bound = [], {}
+    candidates = []
     for bearing in ([None] if fixed else range(0, 360, 15)):
         spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
         try:
             tour = flown_tour(vg, spots[0], hps_m, z)
         except PlanningError:
             continue
-        bound[bearing] = tour.length_m
         for way in (tour, _reversed(tour)):
-            candidates += _cut_candidates(way, spots, z, formation, len(candidates))
+            for a in _CUTS_M:
+                for b in _CUTS_M:
+                    cut = cut_tour(way, vg, a, b)
+                    if cut is not None:
+                        track, hp_vertex, head_m = cut
+                        candidates.append((round(head_m / tour.length_m, 3), round(head_m, 1), len(candidates),
+                                           way.order, track, hp_vertex, spots))
     candidates.sort(key=lambda c: c[:3])
-    candidates = candidates[:_MAX_CUT_TRIES]
-    # the grid flight's layout: the track starts and ends at the home cube, the row points away from it
-    start = np.asarray(route.polyline_m[0, :2], dtype=float)
-    try:
-        tour = flown_tour(vg, start, hps_m, z)
-    except PlanningError:
-        tour = None
-    row = []
-    for bearing in ([] if tour is None else [b for b in bound]):
-        spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
-        head_m = tour.length_m + 2 * float(np.hypot(*(spots[0] - start)))
-        track = np.vstack([tour.track_m[:1], tour.track_m[1:]])
-        row.append((round(head_m / bound[bearing], 4), 0.0, len(row), tour.order, track, tour.hp_vertex, spots))
-    row.sort(key=lambda c: c[:3])
-    candidates += row
-    for _head, _tails, _k, order, track, hp_vertex, spots in candidates[:_MAX_TRIES]:
+    tries = 0
+    for _ratio, _head, _k, order, track, hp_vertex, spots in candidates[:_MAX_SCREENED]:
+        if not _columns_clear(track, spots, formation):
+            continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
                                     hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)
         try:
             return fly(flown, spots)
         except PlanningError:
-            continue
+            tries += 1
+            if tries >= _MAX_TRIES:
+                break
     return None
