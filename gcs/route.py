@@ -149,7 +149,6 @@ def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int
 
 _CUTS_M = (0.0, 40.0, 80.0, 120.0, 160.0, 220.0, 300.0)   # where along the tour the formation's track starts / ends
 _MAX_TRIES = 40          # flights checked in full (``fly``) before keeping the grid's
-_MAX_SCREENED = 3000     # candidates screened for the launch row's columns
 
 
 def _columns_clear(track, spots, formation) -> bool:
@@ -207,9 +206,14 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     except (ValueError, PlanningError):
         return None
     fixed = cfg.swarm.launch_spots_m is not None or cfg.swarm.launch_bearing_deg is not None
-    candidates = []
-    for bearing in ([None] if fixed else range(0, 360, 15)):
-        spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
+    rows = [launch_spots(formation, cfg.swarm, bearing_deg=None if b is None else float(b))
+            for b in ([None] if fixed else range(0, 360, 15))]
+    try:        # last resort, the grid flight's layout: the track starts and ends above the home cube
+        home = flown_tour(vg, route.polyline_m[0, :2], hps_m, z)
+    except PlanningError:
+        home = None
+    candidates, last = [], []
+    for spots in rows:
         try:
             tour = flown_tour(vg, spots[0], hps_m, z)
         except PlanningError:
@@ -219,12 +223,15 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
                 for b in _CUTS_M:
                     cut = cut_tour(way, vg, a, b)
                     if cut is not None:
-                        track, hp_vertex, head_m = cut
-                        candidates.append((round(head_m / tour.length_m, 3), round(head_m, 1), len(candidates),
-                                           way.order, track, hp_vertex, spots))
-    candidates.sort(key=lambda c: c[:3])
+                        candidates.append((round(cut[2] / tour.length_m, 3), round(cut[2], 1), len(candidates),
+                                           way.order, *cut[:2], spots))
+        if home is None:
+            continue
+        head_m = home.length_m + 2 * float(np.hypot(*(spots[0] - route.polyline_m[0, :2])))
+        last.append((round(head_m / tour.length_m, 3), round(head_m, 1), len(last), home.order, home.track_m,
+                     home.hp_vertex, spots))
     tries = 0
-    for _ratio, _head, _k, order, track, hp_vertex, spots in candidates[:_MAX_SCREENED]:
+    for _ratio, _head, _k, order, track, hp_vertex, spots in sorted(candidates, key=lambda c: c[:3]) + sorted(last, key=lambda c: c[:3]):
         if not _columns_clear(track, spots, formation):
             continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),

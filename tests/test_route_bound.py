@@ -42,6 +42,7 @@ def _flown_planar_m(out, man, to_local) -> float:
 
 
 def _convex_corners(poly):
+    """(V, 3, 2): every convex corner of the polygon (free side outside) with its two neighbours."""
     out = []
     poly = shapely.geometry.polygon.orient(poly, 1.0)
     for r, ring in enumerate([poly.exterior, *poly.interiors]):
@@ -49,8 +50,19 @@ def _convex_corners(poly):
         p, q = np.roll(c, 1, axis=0), np.roll(c, -1, axis=0)
         a, b = c - p, q - c
         turn = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-        out.append(c[turn > 1e-9] if r == 0 else c[turn < -1e-9])
-    return np.vstack(out) if out else np.zeros((0, 2))
+        keep = turn > 1e-9 if r == 0 else turn < -1e-9
+        out.append(np.stack([c[keep], p[keep], q[keep]], axis=1))
+    return np.vstack(out) if out else np.zeros((0, 3, 2))
+
+
+def _tangent(corner, other):
+    """Whether the line from each corner (V, 3, 2) to ``other`` (V, 2) leaves both its neighbours on one side:
+    a shortest path bends only at such corners, along such lines (the reduced visibility graph)."""
+    v, prv, nxt = corner[:, 0], corner[:, 1], corner[:, 2]
+
+    def side(x):
+        return np.sign((other[:, 0] - v[:, 0]) * (x[:, 1] - v[:, 1]) - (other[:, 1] - v[:, 1]) * (x[:, 0] - v[:, 0]))
+    return side(prv) * side(nxt) >= 0
 
 
 def bound_m(out) -> float:
@@ -73,12 +85,20 @@ def bound_m(out) -> float:
     # inscribed buffer (vertices on the circle): smaller than the true offset, so still a lower bound
     zones = shapely.union_all([g.buffer(radius + clearance, quad_segs=6) for g in blocking]) if blocking else None
     polys = [] if zones is None else [g for g in getattr(zones, "geoms", [zones]) if g.geom_type == "Polygon"]
-    corners = np.vstack([_convex_corners(p) for p in polys]) if polys else np.zeros((0, 2))
+    corners = np.vstack([_convex_corners(p) for p in polys]) if polys else np.zeros((0, 3, 2))
     head = next(u for u in man["uavs"] if u["role"] == "head")
     nodes = np.array([to_local.transform(head["launch"]["lon"], head["launch"]["lat"])] +
                      [to_local.transform(h["lon"], h["lat"]) for h in man["hovering_points"]])
-    pts = np.vstack([corners, nodes])
+    k = len(corners)
+    pts = np.vstack([corners[:, 0], nodes])
     i, j = np.triu_indices(len(pts), 1)
+    # corner-corner pairs tangent at both ends, corner-node pairs tangent at the corner, every node-node pair
+    ok = np.ones(len(i), dtype=bool)
+    c = i < k
+    ok[c] &= _tangent(corners[i[c]], pts[j[c]])
+    c = j < k
+    ok[c] &= _tangent(corners[j[c]], pts[i[c]])
+    i, j = i[ok], j[ok]
     inner = [p.buffer(-1e-3) for p in polys]
     tree = shapely.STRtree(inner) if inner else None
     segs = shapely.linestrings(np.stack([pts[i], pts[j]], axis=1))
@@ -87,7 +107,6 @@ def bound_m(out) -> float:
         free[tree.query(segs, predicate="intersects")[0]] = False
     w = np.hypot(*(pts[i] - pts[j]).T)
     g = csr_matrix((w[free], (i[free], j[free])), shape=(len(pts), len(pts)))
-    k = len(corners)
     d = dijkstra(g, directed=False, indices=np.arange(k, len(pts)))[:, k:]
     n = len(nodes) - 1
     return min(d[0, p[0]] + sum(d[a, b] for a, b in zip(p, p[1:])) + d[p[-1], 0]
@@ -105,12 +124,10 @@ def _ratio(out, man) -> float:
     return _flown_planar_m(out, man, _frame(man["home"])) / bound_m(out)
 
 
-def test_the_paper_example_flies_above_the_bound_and_within_3_percent_of_it(tmp_path):
-    """Issue 14 asks for 2 %; with the 12 m level stack (level margin) and the fences the paper example
-    flies 1.025 x the bound: the target is not met here yet, and this pins what is (never below, <= 3 %)."""
+def test_the_paper_example_flies_above_the_bound_and_within_2_percent_of_it(tmp_path):
     out, man = _plan(tmp_path, "paper", "--area", "examples/paper_site.geojson")
     ratio = _ratio(out, man)
-    assert 1.0 - 1e-6 <= ratio <= 1.03, ratio
+    assert 1.0 - 1e-6 <= ratio <= 1.02, ratio
     assert man["route"]["flown"] == "exact"
 
 
@@ -119,14 +136,16 @@ def test_the_kawasaki_example_flies_within_2_percent_of_the_bound(tmp_path):
                      "--config", "examples/kawasaki.toml")
     ratio = _ratio(out, man)
     assert 1.0 - 1e-6 <= ratio <= 1.02, ratio
+    assert man["route"]["flown"] == "exact"
 
 
-@pytest.mark.parametrize("seed", [3, 11])
-def test_random_paper_scenarios_fly_above_the_bound_and_near_it(tmp_path, seed):
-    """Never below the bound (it is one); within 2 % on most sites, not all yet: seed 11 flies 1.029
-    (bench/bench_route_bound.py prints the worst and median over 20 scenarios)."""
+@pytest.mark.parametrize("seed", [5, 11, 17])
+def test_random_paper_scenarios_fly_above_the_bound_and_within_2_percent_of_it(tmp_path, seed):
+    """Never below the bound (it is one), within 2 %.  The three scenarios that flew farthest from it
+    (1.04 x, the launch-row joins); bench/bench_route_bound.py prints all 20."""
     site = tmp_path / f"s{seed}.geojson"
     assert main(["scenario", "paper", "--users", "40", "--seed", str(seed), "--out", str(site)]) == 0
     out, man = _plan(tmp_path, f"p{seed}", "--area", str(site))
     ratio = _ratio(out, man)
-    assert 1.0 - 1e-6 <= ratio <= 1.05, ratio
+    assert 1.0 - 1e-6 <= ratio <= 1.02, ratio
+    assert man["route"]["flown"] == "exact"
