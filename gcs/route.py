@@ -13,6 +13,7 @@ leg is finally smoothed into a few straight, clearance-checked segments.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass
 from typing import Callable
 
@@ -185,10 +186,11 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
 
     For every launch-row bearing (or the configured spots), the exact shortest closed tour from the
     head's launch spot through the HPs at the HP level, either way round; the formation's track is
-    that tour less its first and last few metres, joined to the launch row by straight transits
-    (:func:`gcs.trajectory.flown.cut_tour`).  Candidates are ordered by the head's flown length over
-    its bound, then the head's length; those whose climb columns the lower UAVs' level flights pass
-    too close to are screened out (:func:`_columns_clear`).  ``fly(route, spots)`` checks a candidate
+    that tour less its first and last few metres, the transits from and to the row running along it
+    (:func:`gcs.trajectory.flown.cut_tour`), so the head flies that tour, its bound.  Candidates
+    are tried shortest head flight first, then, as a last resort, the exact tour from the home cube
+    (the grid flight's layout); those whose climb columns the lower UAVs' level flights pass too close
+    to are screened out first (:func:`_columns_clear`).  ``fly(route, spots)`` checks a candidate
     like every flight (clearance on the true obstacles, separation, A2A at launch, boundary,
     endurance) and raises PlanningError to refuse it.  Returns ``fly``'s result for the first
     accepted one, or None (the grid's flight is kept).
@@ -212,30 +214,28 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         home = flown_tour(vg, route.polyline_m[0, :2], hps_m, z)
     except PlanningError:
         home = None
-    candidates, last = [], []
+    candidates = []                     # (head length, tie-break, tour, cut at start, cut at end, spots)
     for spots in rows:
         try:
             tour = flown_tour(vg, spots[0], hps_m, z)
         except PlanningError:
             continue
         for way in (tour, _reversed(tour)):
-            for a in _CUTS_M:
-                for b in _CUTS_M:
-                    cut = cut_tour(way, vg, a, b)
-                    if cut is not None:
-                        candidates.append((round(cut[2] / tour.length_m, 3), round(cut[2], 1), len(candidates),
-                                           way.order, *cut[:2], spots))
-        if home is None:
-            continue
-        head_m = home.length_m + 2 * float(np.hypot(*(spots[0] - route.polyline_m[0, :2])))
-        last.append((round(head_m / tour.length_m, 3), round(head_m, 1), len(last), home.order, home.track_m,
-                     home.hp_vertex, spots))
+            candidates += [(round(tour.length_m, 1), len(candidates) + k, way, a, b, spots)
+                           for k, (a, b) in enumerate(itertools.product(_CUTS_M, _CUTS_M))]
+    candidates.sort(key=lambda c: c[:2])
+    if home is not None:
+        last = [(round(home.length_m + 2 * float(np.hypot(*(spots[0] - home.track_m[0, :2]))), 1), k, home, None,
+                 None, spots) for k, spots in enumerate(rows)]
+        candidates += sorted(last, key=lambda c: c[:2])
     tries = 0
-    for _ratio, _head, _k, order, track, hp_vertex, spots in sorted(candidates, key=lambda c: c[:3]) + sorted(last, key=lambda c: c[:3]):
-        if not _columns_clear(track, spots, formation):
+    for _head, _k, tour, a, b, spots in candidates:
+        cut = (tour.track_m, tour.hp_vertex) if a is None else cut_tour(tour, spots[0], a, b)
+        if cut is None or not _columns_clear(cut[0], spots, formation):
             continue
-        flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
-                                    hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)
+        flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in tour.order),
+                                    polyline_m=_ro(cut[0]), hp_vertex=tuple(cut[1]), flown="exact",
+                                    grid_order=route.order)
         try:
             return fly(flown, spots)
         except PlanningError:

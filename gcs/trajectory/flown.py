@@ -95,11 +95,10 @@ class ExactClearance:
         return bool(np.all(d >= self.clearance_m - 1e-6))
 
 
-def cut_tour(tour: FlownTour, vg: VisibilityGraph, start_m: float, end_m: float):
-    """The cruise track of ``tour`` without its first ``start_m`` and last ``end_m`` metres, joined to the
-    launch spot by straight transits (which may cut the tour's first and last corners when they enter no
-    zone): (track, hp_vertex, head_m: spot → track → spot), or None when a cut would pass an HP or a
-    transit would enter a zone."""
+def cut_tour(tour: FlownTour, launch_m, start_m: float, end_m: float):
+    """The cruise track of ``tour`` without its first ``start_m`` and last ``end_m`` metres (joined by
+    the transits from and to the launch spot, which then run along the tour's first and last
+    segments): (track, hp_vertex), or None when a cut would pass an HP or a segment's end."""
     xy = np.asarray(tour.track_m[:, :2])
     z = float(tour.track_m[0, 2])
     s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
@@ -107,28 +106,25 @@ def cut_tour(tour: FlownTour, vg: VisibilityGraph, start_m: float, end_m: float)
     a, b = float(start_m), float(s[-1] - end_m)
     if len(hp_s) and (a > hp_s.min() - 1.0 or b < hp_s.max() + 1.0):
         return None
+    if a > s[1] + 1e-9 or b < s[-2] - 1e-9:      # the transits run along the tour's first and last segments
+        return None
 
     def at(d: float) -> np.ndarray:
         k = int(np.clip(np.searchsorted(s, d, side="right") - 1, 0, len(s) - 2))
         t = (d - s[k]) / max(s[k + 1] - s[k], 1e-12)
         return xy[k] + t * (xy[k + 1] - xy[k])
 
-    first, last = at(a), at(b)
-    if ((a > s[1] + 1e-9 and vg.blocked(xy[:1], first[None])[0]) or
-            (b < s[-2] - 1e-9 and vg.blocked(last[None], xy[-1:])[0])):
-        return None
     hps = set(tour.hp_vertex)
-    pts, hp_vertex = [first], []
+    pts, hp_vertex = [at(a)], []
     for k in range(len(xy)):
         if a < s[k] < b:
             if np.linalg.norm(xy[k] - pts[-1]) > 1e-6:
                 pts.append(xy[k])
             if k in hps:
                 hp_vertex.append(len(pts) - 1)
-    if np.linalg.norm(last - pts[-1]) > 1e-6:
-        pts.append(last)
-    pts = np.asarray(pts)
-    head_m = float(np.linalg.norm(np.diff(np.vstack([xy[:1], pts, xy[-1:]]), axis=0), axis=1).sum())
-    track = np.column_stack([pts, np.full(len(pts), z)])
+    end = at(b)
+    if np.linalg.norm(end - pts[-1]) > 1e-6:
+        pts.append(end)
+    track = np.column_stack([np.asarray(pts), np.full(len(pts), z)])
     track.flags.writeable = False
-    return track, tuple(hp_vertex), head_m
+    return track, tuple(hp_vertex)
