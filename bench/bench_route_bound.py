@@ -58,7 +58,7 @@ def main() -> int:
             print(rows["examples"][-1], flush=True)
         for seed in range(args.seeds):
             site = tmp / f"scenario{seed}.geojson"
-            gcs(["scenario", "paper", "--users", "40", "--seed", str(seed), "--out", str(site)])
+            gcs(["scenario", "paper", "--users", "40", "--seed", str(seed), "--out", str(site), "--quiet"])
             rows["random paper scenarios"].append(plan_ratio(tmp, f"seed {seed}", ["--area", str(site)]))
             print(rows["random paper scenarios"][-1], flush=True)
     groups = {}
