@@ -30,12 +30,15 @@ def add_parser(sub) -> None:
 
 
 def rewrite_summary(rewrites) -> str:
-    """'home (item 0); NAV_WAYPOINT param2 ×8 (ArduPilot: not stored); …' — the rewrites grouped."""
+    """'home (item 0); NAV_WAYPOINT param2 ×8 (ArduPilot: not stored); …' — the rewrites grouped, in a fixed
+    order (home, take-off, then by command and field) so that vehicles with the same rewrites print one line
+    whatever the order of their items."""
     groups: dict[tuple[str, str], list] = {}
     for d in rewrites:
         groups.setdefault(("home", "") if d.field == "home" else (f"{d.command} {d.field}", d.why), []).append(d)
     parts = []
-    for (what, why), ds in groups.items():
+    for (what, why), ds in sorted(groups.items(), key=lambda g: (g[0][0] != "home",
+                                                                  not g[0][0].startswith("NAV_TAKEOFF"), g[0])):
         if what == "home":
             parts.append("item 0 is its home")
             continue
