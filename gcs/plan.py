@@ -359,8 +359,8 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
             raise
         if len(groups) == 1:    # issue 14: the route flown on the exact geometry, when it checks out
             better = exact_flight(site, cfg, formation, routes[0], dep.hps_m[[v - 1 for v in groups[0]]],
-                                  lambda r, spots: _fly_sorties_on(site, cfg, template, autopilot, formation,
-                                                                   world, groups, [r], dep, spots=spots))
+                                  lambda r, spots: _no_tighter(flights, _fly_sorties_on(
+                                      site, cfg, template, autopilot, formation, world, groups, [r], dep, spots=spots)))
             flights = better or flights
         return flights
 
@@ -391,6 +391,15 @@ def _deploy_and_fly(site, cfg, template, autopilot, formation, world, planning, 
             budget = min(model.budget_s - 1.0, usable * split.times_s[k] / flown)
             model = dataclasses.replace(model, budget_s=budget)
     raise last
+
+
+def _no_tighter(grid, exact):
+    """The exact-geometry flights ``exact`` unless they leave a vehicle less room off its launch spot than
+    the grid's flights ``grid`` (both (spots, sorties)): a SafetyError then, and the next candidate is tried."""
+    was, now = (min(s.launch_tolerance_m for s in f[1]) for f in (grid, exact))
+    if now < was - 1e-9:
+        raise SafetyError(f"launch tolerance {now:g} m, less than the grid flight's {was:g} m")
+    return exact
 
 
 def _same_hps_one_level(dep: Deployment, cfg, world, planning: Grid, home, k0: int, hover, hover_alt) -> Deployment | None:

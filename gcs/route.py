@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+import shapely
 
 from .config import TrajectoryConfig
 from .errors import PlanningError
@@ -149,13 +150,19 @@ def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int
 # ------------------------------------------------------------------ the flown route on the exact geometry (issue 14)
 
 _CUTS_M = (0.0, 40.0, 80.0, 120.0, 160.0, 220.0, 300.0)   # where along the tour the formation's track starts / ends
+_BEARING_STEP_DEG = 15.0
 _MAX_TRIES = 40          # flights checked in full (``fly``) before keeping the grid's
 
 
 def _columns_clear(track, spots, formation) -> bool:
-    """Whether every UAV's level flight (transit out, shifted track, transit back) keeps the separation
-    horizontally from the climb column of every higher UAV (the pairs the levels do not separate;
-    :mod:`gcs.swarm`).  A cheap screen before the full check: the hover moves are left out."""
+    """Whether every UAV's level flight (transit out, shifted track, transit back) keeps horizontally from
+    the climb column of every higher UAV (the pairs the levels do not separate; :mod:`gcs.swarm`) at least
+    as far as the launch spots stand apart (≥ the separation), so that the launch tolerance
+    (:mod:`gcs.launch`) stays what the row gives.  A cheap screen before the full check: the hover moves
+    are left out."""
+    spots = np.asarray(spots, dtype=float)
+    apart = np.linalg.norm(spots[:, None] - spots[None], axis=2)[np.triu_indices(len(spots), 1)]
+    need = max(formation.min_separation_m, float(apart.min()) if len(apart) else 0.0) - 1e-9
     up = formation.offsets_m[:, 2]
     xy = np.asarray(track, dtype=float)[:, :2]
     for i in range(formation.size):
@@ -167,18 +174,9 @@ def _columns_clear(track, spots, formation) -> bool:
         rel = higher[:, None, :] - p[None]
         t = np.clip(np.einsum("hkc,kc->hk", rel, d) / np.maximum(np.einsum("kc,kc->k", d, d), 1e-12), 0.0, 1.0)
         gap = np.hypot(*(rel - t[..., None] * d[None]).transpose(2, 0, 1))
-        if gap.min() < formation.min_separation_m + 1e-3:
+        if gap.min() < need:
             return False
     return True
-
-
-def _reversed(tour):
-    """The same closed tour flown the other way round."""
-    from .trajectory.flown import FlownTour
-    track = tour.track_m[::-1].copy()
-    track.flags.writeable = False
-    n = len(track) - 1
-    return FlownTour(tour.order[::-1], track, tuple(n - v for v in tour.hp_vertex[::-1]), tour.length_m)
 
 
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
@@ -197,7 +195,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import cruise_zones, cut_tour, flown_tour
+    from .trajectory.flown import cruise_zones, cut_tour, flown_tour, inward_joins, reversed_tour
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -209,33 +207,48 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         return None
     fixed = cfg.swarm.launch_spots_m is not None or cfg.swarm.launch_bearing_deg is not None
     rows = [launch_spots(formation, cfg.swarm, bearing_deg=None if b is None else float(b))
-            for b in ([None] if fixed else range(0, 360, 15))]
-    try:        # last resort, the grid flight's layout: the track starts and ends above the home cube
-        home = flown_tour(vg, route.polyline_m[0, :2], hps_m, z)
-    except PlanningError:
-        home = None
-    candidates = []                     # (head length, tie-break, tour, cut at start, cut at end, spots)
+            for b in ([None] if fixed else np.arange(0.0, 360.0, _BEARING_STEP_DEG))]
+    named = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
+    near = shapely.STRtree(named) if named else None        # rows with a spot by an obstacle cannot fly
+    rows = [s for s in rows if near is None or not len(
+        near.query(shapely.points(np.asarray(s)), predicate="dwithin", distance=cfg.grid.clearance_m)[0])]
+    tours = []
     for spots in rows:
         try:
-            tour = flown_tour(vg, spots[0], hps_m, z)
+            tours.append((spots, flown_tour(vg, spots[0], hps_m, z)))
         except PlanningError:
             continue
-        for way in (tour, _reversed(tour)):
-            candidates += [(round(tour.length_m, 1), len(candidates) + k, way, a, b, spots)
-                           for k, (a, b) in enumerate(itertools.product(_CUTS_M, _CUTS_M))]
-    candidates.sort(key=lambda c: c[:2])
-    if home is not None:
-        last = [(round(home.length_m + 2 * float(np.hypot(*(spots[0] - home.track_m[0, :2]))), 1), k, home, None,
-                 None, spots) for k, spots in enumerate(rows)]
-        candidates += sorted(last, key=lambda c: c[:2])
+
+    def cuts():         # the tour from the head's spot, the transits along its first and last segments
+        out = [(tour.length_m, k, (way, a, b), spots) for k, (spots, tour, way, (a, b)) in enumerate(
+            (s, t, w, ab) for s, t in tours for w in (t, reversed_tour(t)) for ab in itertools.product(_CUTS_M, _CUTS_M))]
+        for _m, _k, (way, a, b), spots in sorted(out, key=lambda c: c[:2]):
+            cut = cut_tour(way, spots[0], a, b)
+            if cut is not None:
+                yield way.order, cut, spots
+
+    def joins():        # its first and last legs replaced by joins to the row's inner side
+        out = [(head_m / tour.length_m, k, (order, (track, hv)), spots) for k, (spots, tour, (head_m, order, track, hv))
+               in enumerate((s, t, j) for s, t in tours for j in inward_joins(vg, t, s, formation.offsets_m))]
+        for _r, _k, (order, cut), spots in sorted(out, key=lambda c: c[:2]):
+            yield order, cut, spots
+
+    def homes():        # last resort, the grid flight's layout: the track starts and ends above the home cube
+        try:
+            home = flown_tour(vg, route.polyline_m[0, :2], hps_m, z)
+        except PlanningError:
+            return
+        out = [((home.length_m + 2 * float(np.hypot(*(spots[0] - home.track_m[0, :2])))) / tour.length_m, k, spots)
+               for k, (spots, tour) in enumerate(tours)]
+        for _r, _k, spots in sorted(out, key=lambda c: c[:2]):
+            yield home.order, (home.track_m, home.hp_vertex), spots
+
     tries = 0
-    for _head, _k, tour, a, b, spots in candidates:
-        cut = (tour.track_m, tour.hp_vertex) if a is None else cut_tour(tour, spots[0], a, b)
-        if cut is None or not _columns_clear(cut[0], spots, formation):
+    for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
+        if not _columns_clear(track, spots, formation):
             continue
-        flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in tour.order),
-                                    polyline_m=_ro(cut[0]), hp_vertex=tuple(cut[1]), flown="exact",
-                                    grid_order=route.order)
+        flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
+                                    hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)
         try:
             return fly(flown, spots)
         except PlanningError:

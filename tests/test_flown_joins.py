@@ -14,7 +14,7 @@ from gcs.config import GridConfig, SwarmConfig
 from gcs.errors import SafetyError
 from gcs.route import _columns_clear
 from gcs.trajectory.anyangle import visibility_graph
-from gcs.trajectory.flown import flown_tour, cut_tour
+from gcs.trajectory.flown import cut_tour, flown_tour, inward_joins
 
 GRID = GridConfig()
 R_IJ = 600.0
@@ -44,16 +44,17 @@ def test_cuts_keep_the_head_on_the_tour_and_the_hp_and_the_level():
 @settings(max_examples=60, deadline=None)
 @given(bearing=st.floats(0.0, 359.0), start=st.tuples(st.floats(-200, 200), st.floats(-200, 200)),
        turn=st.tuples(st.floats(-600, 600), st.floats(-600, 600)))
-def test_the_column_screen_never_refuses_a_flight_the_separation_check_accepts(bearing, start, turn):
+def test_the_column_screen_passes_every_flight_whose_paths_keep_the_row_spacing(bearing, start, turn):
+    """The screen and the full check (gcs.swarm.min_path_separation_m, 3D, whole flights) agree: when no two
+    paths come closer than the launch spots stand apart, the screen lets the flight through."""
     cfg = SwarmConfig(tails=4)
     f = swarm.build_formation(cfg, GRID, R_IJ)
     spots = swarm.launch_spots(f, cfg, bearing_deg=bearing)
     track = np.array([[*start, 160.0], [*turn, 160.0], [*(np.asarray(turn) * 0.5 + 300.0), 160.0], [*start, 160.0]])
-    try:
-        swarm.check_separation(swarm.swarm_paths(track, f, spots), f)
-    except SafetyError:
-        return
-    assert _columns_clear(track, spots, f)
+    if swarm.min_path_separation_m(swarm.swarm_paths(track, f, spots)).distance_m >= cfg.launch_spacing_m - 1e-6:
+        assert _columns_clear(track, spots, f)
+    if not _columns_clear(track, spots, f):
+        assert swarm.min_path_separation_m(swarm.swarm_paths(track, f, spots)).distance_m < cfg.launch_spacing_m
 
 
 def test_the_column_screen_refuses_a_low_transit_over_a_higher_climb():
@@ -66,3 +67,22 @@ def test_the_column_screen_refuses_a_low_transit_over_a_higher_climb():
         swarm.check_separation(swarm.swarm_paths(out, f, spots), f)
     back = out * [1.0, -1.0, 1.0]                               # the other way: no transit passes a higher spot
     assert _columns_clear(back, spots, f)
+
+
+def test_inward_joins_put_every_slot_at_the_track_ends_no_farther_out_than_its_own_spot():
+    cfg = SwarmConfig(tails=4)
+    f = swarm.build_formation(cfg, GRID, R_IJ)
+    spots = swarm.launch_spots(f, cfg, bearing_deg=0.0)          # row due north, the head farthest out
+    vg = visibility_graph([shapely.box(-50.0, 500.0, 50.0, 600.0)])
+    hps = np.array([[-700.0, 300.0], [0.0, 900.0], [700.0, 300.0]])
+    tour = flown_tour(vg, spots[0], hps, 160.0)
+    joins = inward_joins(vg, tour, spots, f.offsets_m)
+    assert joins and [j[0] for j in joins] == sorted(j[0] for j in joins)
+    for head_m, order, track, hp_vertex in joins:
+        xy = np.vstack([spots[0], track[:, :2], spots[0]])
+        assert np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() == pytest.approx(head_m)
+        assert head_m >= tour.length_m - 1e-6                     # never shorter than the exact tour
+        assert np.allclose(track[list(hp_vertex), :2], hps[list(order)])
+        for end in (track[0, :2], track[-1, :2]):
+            assert np.all((end + f.offsets_m[:, :2])[:, 1] <= spots[:, 1] + 1e-6)
+    assert any(_columns_clear(j[2], spots, f) for j in joins)

@@ -18,12 +18,14 @@ the check of every improved segment (with separation, by ``gcs.plan``).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
 from ..grid import Grid
+from ..errors import UnreachableError
 from .anyangle import VisibilityGraph, exact_clearance_zones, shortest_paths, visibility_graph
 from .tour import order_hps
 
@@ -128,3 +130,67 @@ def cut_tour(tour: FlownTour, launch_m, start_m: float, end_m: float):
     track = np.column_stack([np.asarray(pts), np.full(len(pts), z)])
     track.flags.writeable = False
     return track, tuple(hp_vertex)
+
+
+_LATERAL_M = (-400.0, -300.0, -240.0, -180.0, -130.0, -90.0, -60.0, -30.0, 0.0, 30.0, 60.0, 90.0, 130.0, 180.0,
+              240.0, 300.0, 400.0)   # where across the row, from the head's spot, a join ends
+_DEEPER_M = (0.0, 20.0, 45.0)                # and how much farther in than it must
+_EXACT_ORDERS_MAX = 6                        # HP orders of the joined tour: every one up to this many HPs
+_ORDERS_KEPT = 8
+
+
+def inward_joins(vg: VisibilityGraph, tour: FlownTour, spots, offsets_m, keep: int = 3) -> list:
+    """``tour``'s HPs (from the head's spot ``spots[0]``) with the first and last legs replaced by joins whose track ends lie on the row's inner side: every UAV's slot there (head + ``offsets_m``) stands
+    no farther out along the row than its own spot, so no level transit passes over a higher UAV's spot
+    (:mod:`gcs.swarm`).  The head flies straight from its spot to the track's start, then the exact paths
+    through the HPs, in the order best for these joins (every order up to 6 HPs, else the tour's either
+    way), and the same way back.  Returns [(head_m, order, track, hp_vertex)], best joins first."""
+    spots = np.asarray(spots, dtype=float)
+    off = np.asarray(offsets_m, dtype=float)
+    s = spots[0]
+    u = s - spots[int(np.argmin(off[:, 2]))]
+    if np.linalg.norm(u) < 1e-6:
+        return []
+    u = u / np.linalg.norm(u)
+    v = np.array([-u[1], u[0]])
+    depth = float(np.min((spots - s) @ u - off[:, :2] @ u)) - 1.0
+    qs = np.array([s + (depth - d) * u + y * v for d in _DEEPER_M for y in _LATERAL_M])
+    qs = qs[[not vg.inside(q) for q in qs]]
+    qs = qs[~vg.blocked(np.repeat(s[None], len(qs), axis=0), qs)] if len(qs) else qs
+    if not len(qs):
+        return []
+    m = len(qs)
+    try:
+        dist, paths = shortest_paths(vg, np.vstack([qs, np.asarray(tour.track_m)[list(tour.hp_vertex), :2]]))
+    except UnreachableError:
+        return []
+    z = float(tour.track_m[0, 2])
+    n = len(tour.order)                  # the HPs are nodes m + r, r their rank in the tour's visiting order
+    orders = (list(itertools.permutations(range(n))) if n <= _EXACT_ORDERS_MAX else
+              [tuple(range(n)), tuple(range(n))[::-1]])
+    hop = np.hypot(*(qs - s).T)
+    start, end = hop[:, None] + dist[:m, m:], dist[m:, :m].T + hop[:, None]        # (Q, HP)
+    total = [(float(start[:, p[0]].min() + sum(dist[m + a, m + b] for a, b in zip(p, p[1:])) +
+                    end[:, p[-1]].min()), p) for p in orders]
+    out = []
+    for _t, p in sorted(total)[:_ORDERS_KEPT]:
+        mid = [paths[(m + a, m + b)] for a, b in zip(p, p[1:])]
+        mid_m = sum(float(dist[m + a, m + b]) for a, b in zip(p, p[1:]))
+        for ks in np.argsort(start[:, p[0]], kind="stable")[:keep]:
+            for ke in np.argsort(end[:, p[-1]], kind="stable")[:keep]:
+                legs = [paths[(int(ks), m + p[0])]] + mid + [paths[(m + p[-1], int(ke))]]
+                xy = np.vstack([legs[0]] + [leg[1:] for leg in legs[1:]])
+                hv = tuple(int(v) for v in np.cumsum([len(leg) - 1 for leg in legs[:-1]]))
+                track = np.column_stack([xy, np.full(len(xy), z)])
+                track.flags.writeable = False
+                out.append((float(start[ks, p[0]] + mid_m + end[ke, p[-1]]), tuple(tour.order[r] for r in p),
+                            track, hv))
+    return sorted(out, key=lambda c: c[0])
+
+
+def reversed_tour(tour: FlownTour) -> FlownTour:
+    """The same closed tour flown the other way round."""
+    track = tour.track_m[::-1].copy()
+    track.flags.writeable = False
+    n = len(track) - 1
+    return FlownTour(tour.order[::-1], track, tuple(n - v for v in tour.hp_vertex[::-1]), tour.length_m)
