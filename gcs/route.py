@@ -154,15 +154,21 @@ _BEARING_STEP_DEG = 15.0
 _MAX_TRIES = 40          # flights checked in full (``fly``) before keeping the grid's
 
 
-def _columns_clear(track, spots, formation) -> bool:
+def _row_spacing_m(spots, formation) -> float:
+    """How far apart the launch spots stand (at least the separation), less a rounding margin."""
+    spots = np.asarray(spots, dtype=float)
+    apart = np.linalg.norm(spots[:, None] - spots[None], axis=2)[np.triu_indices(len(spots), 1)]
+    return max(formation.min_separation_m, float(apart.min()) if len(apart) else 0.0) - 1e-9
+
+
+def _columns_clear(track, spots, formation, need_m: float | None = None) -> bool:
     """Whether every UAV's level flight (transit out, shifted track, transit back) keeps horizontally from
     the climb column of every higher UAV (the pairs the levels do not separate; :mod:`gcs.swarm`) at least
     as far as the launch spots stand apart (≥ the separation), so that the launch tolerance
     (:mod:`gcs.launch`) stays what the row gives.  A cheap screen before the full check: the hover moves
     are left out."""
     spots = np.asarray(spots, dtype=float)
-    apart = np.linalg.norm(spots[:, None] - spots[None], axis=2)[np.triu_indices(len(spots), 1)]
-    need = max(formation.min_separation_m, float(apart.min()) if len(apart) else 0.0) - 1e-9
+    need = _row_spacing_m(spots, formation) if need_m is None else need_m
     up = formation.offsets_m[:, 2]
     xy = np.asarray(track, dtype=float)[:, :2]
     for i in range(formation.size):
@@ -195,7 +201,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import cruise_zones, cut_tour, flown_tour, inward_joins, reversed_tour
+    from .trajectory.flown import cruise_zones, flown_tour, inward_joins, reversed_tour, tour_cuts
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -220,11 +226,10 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
             continue
 
     def cuts():         # the tour from the head's spot, the transits along its first and last segments
-        out = [(tour.length_m, k, (way, a, b), spots) for k, (spots, tour, way, (a, b)) in enumerate(
-            (s, t, w, ab) for s, t in tours for w in (t, reversed_tour(t)) for ab in itertools.product(_CUTS_M, _CUTS_M))]
-        for _m, _k, (way, a, b), spots in sorted(out, key=lambda c: c[:2]):
-            cut = cut_tour(way, spots[0], a, b)
-            if cut is not None:
+        ways = [(tour.length_m, k, way, spots) for k, (spots, tour, way) in enumerate(
+            (s, t, w) for s, t in tours for w in (t, reversed_tour(t)))]
+        for _m, _k, way, spots in sorted(ways, key=lambda c: c[:2]):
+            for _ij, cut in sorted(tour_cuts(way, _CUTS_M, _CUTS_M).items()):
                 yield way.order, cut, spots
 
     def joins():        # its first and last legs replaced by joins to the row's inner side
@@ -243,9 +248,9 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         for _r, _k, spots in sorted(out, key=lambda c: c[:2]):
             yield home.order, (home.track_m, home.hp_vertex), spots
 
-    tries = 0
+    tries, need = 0, {id(s): _row_spacing_m(s, formation) for s in rows}
     for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
-        if not _columns_clear(track, spots, formation):
+        if not _columns_clear(track, spots, formation, need[id(spots)]):
             continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
                                     hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)
