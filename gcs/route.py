@@ -13,11 +13,12 @@ leg is finally smoothed into a few straight, clearance-checked segments.
 from __future__ import annotations
 
 import dataclasses
-import math
+import itertools
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+import shapely
 
 from .config import TrajectoryConfig
 from .errors import PlanningError
@@ -148,69 +149,59 @@ def plan_route(grid: Grid, home_cell, hp_cells, cfg: TrajectoryConfig, seed: int
 
 # ------------------------------------------------------------------ the flown route on the exact geometry (issue 14)
 
-_CUTS_M = (0.0, 60.0, 120.0, 200.0, 300.0)   # how far along the tour the formation's track starts / ends
-_MAX_CUT_TRIES = 60
-_MAX_TRIES = 90
+_CUTS_M = (0.0, 40.0, 80.0, 120.0, 160.0, 220.0, 300.0)   # where along the tour the formation's track starts / ends
+_BEARING_STEP_DEG = 15.0
+_MAX_TRIES = 40          # flights checked in full (``fly``) before keeping the grid's
 
 
-def _cut_candidates(ways, z: float, formation) -> list:
-    """The _MAX_CUT_TRIES candidate flights with the shortest head flight (then the shortest transits, then
-    the first enumerated) among every tour ``ways`` ((tour, spots) each) cut at every pair of distances.
-
-    The head flight of every cut is first estimated from its arc length (its ratio to the tour within a few
-    1e-7: rounding, and the points within 1e-6 m of another that a cut drops); only the cuts that can rank
-    among the first _MAX_CUT_TRIES once that ratio is rounded to 1e-4 (ranked first) are built."""
-    from .trajectory.flown import TourCuts
-    rough = []
-    for tour, spots in ways:
-        cuts, spot = TourCuts(tour), np.asarray(spots[0], dtype=float)
-        for a_m in _CUTS_M:
-            for b_m in _CUTS_M:
-                span = cuts.span(a_m, b_m)
-                if span is not None:
-                    head_m = (math.hypot(*(spot - cuts.at(span[0]))) + (span[1] - span[0])
-                              + math.hypot(*(cuts.at(span[1]) - spot)))
-                    rough.append((head_m / tour.length_m, len(rough), cuts, a_m, b_m, tour, spots))
-    if len(rough) > _MAX_CUT_TRIES:
-        worst = sorted(r[0] for r in rough)[_MAX_CUT_TRIES - 1]
-        rough = [r for r in rough if r[0] <= worst + 1e-4 + 1e-5]
-    out = []
-    slots = formation.offsets_m[:, :2]
-    for _ratio, k, cuts, a_m, b_m, tour, spots in rough:
-        track, hp_vertex = cuts.cut(a_m, b_m)
-        head = np.vstack([[*spots[0], z], track, [*spots[0], z]])
-        head_m = float(np.linalg.norm(np.diff(head[:, :2], axis=0), axis=1).sum())
-        spots_xy = np.asarray(spots, dtype=float)
-        out_m = np.hypot(*(spots_xy - track[0, :2] - slots).T)      # every UAV's transits to and from its slot
-        back_m = np.hypot(*(spots_xy - track[-1, :2] - slots).T)
-        tails_m = sum(float(o) + float(r) for o, r in zip(out_m, back_m))
-        out.append((round(head_m / tour.length_m, 4), tails_m, k, tour.order, track, hp_vertex, spots))
-    out.sort(key=lambda c: c[:3])
-    return out[:_MAX_CUT_TRIES]
+def _row_spacing_m(spots, formation) -> float:
+    """How far apart the launch spots stand (at least the separation), less a rounding margin."""
+    spots = np.asarray(spots, dtype=float)
+    apart = np.linalg.norm(spots[:, None] - spots[None], axis=2)[np.triu_indices(len(spots), 1)]
+    return max(formation.min_separation_m, float(apart.min()) if len(apart) else 0.0) - 1e-9
 
 
-def _reversed(tour):
-    """The same closed tour flown the other way round."""
-    from .trajectory.flown import FlownTour
-    track = tour.track_m[::-1].copy()
-    track.flags.writeable = False
-    n = len(track) - 1
-    return FlownTour(tour.order[::-1], track, tuple(n - v for v in tour.hp_vertex[::-1]), tour.length_m)
+def _columns_clear(track, spots, formation, need_m: float | None = None) -> bool:
+    """Whether every UAV's level flight (transit out, shifted track, transit back) keeps horizontally from
+    the climb column of every higher UAV (the pairs the levels do not separate; :mod:`gcs.swarm`) at least
+    as far as the launch spots stand apart (≥ the separation), so that the launch tolerance
+    (:mod:`gcs.launch`) stays what the row gives.  A cheap screen before the full check: the hover moves
+    are left out."""
+    spots = np.asarray(spots, dtype=float)
+    need = _row_spacing_m(spots, formation) if need_m is None else need_m
+    up = formation.offsets_m[:, 2]
+    xy = np.asarray(track, dtype=float)[:, :2]
+    for i in range(formation.size):
+        higher = spots[up > up[i] + 1e-9]
+        if not len(higher):
+            continue
+        poly = np.vstack([spots[i], xy + formation.offsets_m[i, :2], spots[i]])
+        p, d = poly[:-1], np.diff(poly, axis=0)
+        rel = higher[:, None, :] - p[None]
+        t = np.clip(np.einsum("hkc,kc->hk", rel, d) / np.maximum(np.einsum("kc,kc->k", d, d), 1e-12), 0.0, 1.0)
+        gap = np.hypot(*(rel - t[..., None] * d[None]).transpose(2, 0, 1))
+        if gap.min() < need:
+            return False
+    return True
 
 
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
     """Fly ``route``'s HPs on the exact geometry (:mod:`gcs.trajectory.flown`) when the flight checks out.
 
     For every launch-row bearing (or the configured spots), the exact shortest closed tour from the
-    head's launch spot through the HPs at the HP level; the formation's track is that tour less its
-    first and last few metres (the transits from and to the launch row then run along it).  Candidates
-    are tried shortest head flight first; ``fly(route, spots)`` checks a candidate like every flight
-    (clearance on the true obstacles, separation, A2A at launch, boundary, endurance) and raises
-    PlanningError to refuse it.  Returns ``fly``'s result for the first accepted one, or None.
+    head's launch spot through the HPs at the HP level, either way round; the formation's track is
+    that tour less its first and last few metres, the transits from and to the row running along it
+    (:func:`gcs.trajectory.flown.cut_tour`), so the head flies that tour, its bound.  Candidates
+    are tried shortest head flight first, then, as a last resort, the exact tour from the home cube
+    (the grid flight's layout); those whose climb columns the lower UAVs' level flights pass too close
+    to are screened out first (:func:`_columns_clear`).  ``fly(route, spots)`` checks a candidate
+    like every flight (clearance on the true obstacles, separation, A2A at launch, boundary,
+    endurance) and raises PlanningError to refuse it.  Returns ``fly``'s result for the first
+    accepted one, or None (the grid's flight is kept).
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import cruise_zones, flown_tour
+    from .trajectory.flown import cruise_zones, flown_tour, inward_joins, reversed_tour, tour_cuts
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -221,35 +212,52 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     except (ValueError, PlanningError):
         return None
     fixed = cfg.swarm.launch_spots_m is not None or cfg.swarm.launch_bearing_deg is not None
-    ways, bound = [], {}
-    for bearing in ([None] if fixed else range(0, 360, 15)):
-        spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
+    rows = [launch_spots(formation, cfg.swarm, bearing_deg=None if b is None else float(b))
+            for b in ([None] if fixed else np.arange(0.0, 360.0, _BEARING_STEP_DEG))]
+    named = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
+    near = shapely.STRtree(named) if named else None        # rows with a spot by an obstacle cannot fly
+    rows = [s for s in rows if near is None or not len(
+        near.query(shapely.points(np.asarray(s)), predicate="dwithin", distance=cfg.grid.clearance_m)[0])]
+    tours = []
+    for spots in rows:
         try:
-            tour = flown_tour(vg, spots[0], hps_m, z)
+            tours.append((spots, flown_tour(vg, spots[0], hps_m, z)))
         except PlanningError:
             continue
-        bound[bearing] = tour.length_m
-        ways += [(tour, spots), (_reversed(tour), spots)]
-    candidates = _cut_candidates(ways, z, formation)
-    # the grid flight's layout: the track starts and ends at the home cube, the row points away from it
-    start = np.asarray(route.polyline_m[0, :2], dtype=float)
-    try:
-        tour = flown_tour(vg, start, hps_m, z)
-    except PlanningError:
-        tour = None
-    row = []
-    for bearing in ([] if tour is None else [b for b in bound]):
-        spots = launch_spots(formation, cfg.swarm, bearing_deg=None if bearing is None else float(bearing))
-        head_m = tour.length_m + 2 * float(np.hypot(*(spots[0] - start)))
-        track = np.vstack([tour.track_m[:1], tour.track_m[1:]])
-        row.append((round(head_m / bound[bearing], 4), 0.0, len(row), tour.order, track, tour.hp_vertex, spots))
-    row.sort(key=lambda c: c[:3])
-    candidates += row
-    for _head, _tails, _k, order, track, hp_vertex, spots in candidates[:_MAX_TRIES]:
+
+    def cuts():         # the tour from the head's spot, the transits along its first and last segments
+        ways = [(tour.length_m, k, way, spots) for k, (spots, tour, way) in enumerate(
+            (s, t, w) for s, t in tours for w in (t, reversed_tour(t)))]
+        for _m, _k, way, spots in sorted(ways, key=lambda c: c[:2]):
+            for _ij, cut in sorted(tour_cuts(way, _CUTS_M, _CUTS_M).items()):
+                yield way.order, cut, spots
+
+    def joins():        # its first and last legs replaced by joins to the row's inner side
+        out = [(head_m / tour.length_m, k, (order, (track, hv)), spots) for k, (spots, tour, (head_m, order, track, hv))
+               in enumerate((s, t, j) for s, t in tours for j in inward_joins(vg, t, s, formation.offsets_m))]
+        for _r, _k, (order, cut), spots in sorted(out, key=lambda c: c[:2]):
+            yield order, cut, spots
+
+    def homes():        # last resort, the grid flight's layout: the track starts and ends above the home cube
+        try:
+            home = flown_tour(vg, route.polyline_m[0, :2], hps_m, z)
+        except PlanningError:
+            return
+        out = [((home.length_m + 2 * float(np.hypot(*(spots[0] - home.track_m[0, :2])))) / tour.length_m, k, spots)
+               for k, (spots, tour) in enumerate(tours)]
+        for _r, _k, spots in sorted(out, key=lambda c: c[:2]):
+            yield home.order, (home.track_m, home.hp_vertex), spots
+
+    tries, need = 0, {id(s): _row_spacing_m(s, formation) for s in rows}
+    for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
+        if not _columns_clear(track, spots, formation, need[id(spots)]):
+            continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
                                     hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)
         try:
             return fly(flown, spots)
         except PlanningError:
-            continue
+            tries += 1
+            if tries >= _MAX_TRIES:
+                break
     return None
