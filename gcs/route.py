@@ -185,11 +185,28 @@ def _columns_clear(track, spots, formation, need_m: float | None = None) -> bool
     return True
 
 
+def _row_along_arms(formation, swarm_cfg, head_m, tour):
+    """The launch row from the head's spot along the bisector of ``tour``'s departure and return (its first
+    segment and its last one reversed), lower UAVs farther (:func:`gcs.swarm.row_from_head`): cut far
+    enough along the tour, every lower UAV's transit runs away from the higher UAVs' spots.  None when
+    the tour leaves and comes back head-on (no bisector) or its end segments are too short to tell."""
+    from .swarm import row_from_head
+
+    xy = np.asarray(tour.track_m)[:, :2]
+    out, back = xy[1] - xy[0], xy[-2] - xy[-1]
+    if min(np.hypot(*out), np.hypot(*back)) < 1e-6:
+        return None
+    w = out / np.hypot(*out) + back / np.hypot(*back)
+    return row_from_head(formation, swarm_cfg, head_m, w) if np.hypot(*w) > 0.1 else None
+
+
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
     """Fly ``route``'s HPs on the exact geometry (:mod:`gcs.trajectory.flown`) when the flight checks out.
 
     For every launch-row bearing (or the configured spots), the exact shortest closed tour from the
-    head's launch spot through the HPs at the HP level, either way round; the formation's track is
+    head's launch spot through the HPs at the HP level, either way round, from that row and from the row
+    laid from the same head's spot along the tour's departure and return (:func:`_row_along_arms`,
+    tried after it on the same tour; not with configured spots or bearing); the formation's track is
     that tour less its first and last few metres, the transits from and to the row running along it
     (:func:`gcs.trajectory.flown.cut_tour`), so the head flies that tour, its bound.  Candidates
     are tried shortest head flight first, then, as a last resort, the exact tour from the home cube
@@ -224,10 +241,14 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
             tours.append((spots, flown_tour(vg, spots[0], hps_m, z)))
         except PlanningError:
             continue
+    along = [] if fixed else [(row, tour) for row, tour in (
+        (_row_along_arms(formation, cfg.swarm, spots[0], tour), tour) for spots, tour in tours)
+        if row is not None and (near is None or not len(near.query(
+            shapely.points(row), predicate="dwithin", distance=cfg.grid.clearance_m)[0]))]
 
     def cuts():         # the tour from the head's spot, the transits along its first and last segments
         ways = [(tour.length_m, k, way, spots) for k, (spots, tour, way) in enumerate(
-            (s, t, w) for s, t in tours for w in (t, reversed_tour(t)))]
+            (s, t, w) for s, t in tours + along for w in (t, reversed_tour(t)))]
         for _m, _k, way, spots in sorted(ways, key=lambda c: c[:2]):
             for _ij, cut in sorted(tour_cuts(way, _CUTS_M, _CUTS_M).items()):
                 yield way.order, cut, spots
@@ -248,7 +269,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         for _r, _k, spots in sorted(out, key=lambda c: c[:2]):
             yield home.order, (home.track_m, home.hp_vertex), spots
 
-    tries, need = 0, {id(s): _row_spacing_m(s, formation) for s in rows}
+    tries, need = 0, {id(s): _row_spacing_m(s, formation) for s in rows + [row for row, _ in along]}
     for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
         if not _columns_clear(track, spots, formation, need[id(spots)]):
             continue

@@ -26,6 +26,10 @@ to its slot, the shifted cruise track, transit back), the column down.
   it never goes beyond its own spot, which lies ≥ Δ ≥ s before the spot of
   every higher UAV.  What is left is that the cruise tracks keep clear of the
   row: :func:`best_launch_bearing_deg` points the row away from the route.
+  The exact flight (:func:`gcs.route.exact_flight`) may lay the row from the head's
+  spot instead (:func:`row_from_head`), lower UAVs farther, along the tour's
+  departure and return: the same argument holds there with the transits running
+  away from the higher spots, which its screen and checks verify.
 
 Positions are local-frame metres (east, north, up) with home at the origin and
 the ground at up = 0.
@@ -246,6 +250,18 @@ def _row(formation: Formation, swarm_cfg: SwarmConfig, bearing_deg: float) -> np
     b = math.radians(bearing_deg)
     u = np.array([math.sin(b), math.cos(b)])
     return (d0 + rank * spacing)[:, None] * u[None, :]
+
+
+def row_from_head(formation: Formation, swarm_cfg: SwarmConfig, head_m, toward) -> np.ndarray:
+    """(K+1, 2) launch row from the head's spot ``head_m`` along ``toward`` (east, north): the head there and
+    every lower level one ``launch_spacing_m`` farther, the lowest farthest (the row of the exact flight,
+    :func:`gcs.route.exact_flight`, laid along the tour's departure and return: a lower UAV's transit
+    then runs away from every higher UAV's spot)."""
+    w = np.asarray(toward, dtype=float)
+    w = w / np.linalg.norm(w)
+    rank = np.argsort(np.argsort(formation.offsets_m[:, 2], kind="stable"), kind="stable")
+    far = (formation.size - 1 - rank) * swarm_cfg.launch_spacing_m
+    return _frozen(np.asarray(head_m, dtype=float)[None, :] + far[:, None] * w[None, :])
 
 
 def launch_spots(formation: Formation, swarm_cfg: SwarmConfig, *, bearing_deg: float | None = None,

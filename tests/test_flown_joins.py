@@ -3,6 +3,8 @@ row's climb columns (gcs.route._columns_clear), issue 14."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import shapely
@@ -12,9 +14,10 @@ from hypothesis import strategies as st
 from gcs import swarm
 from gcs.config import GridConfig, SwarmConfig
 from gcs.errors import SafetyError
-from gcs.route import _columns_clear
+from gcs.launch import launch_tolerance_m
+from gcs.route import _columns_clear, _row_along_arms
 from gcs.trajectory.anyangle import visibility_graph
-from gcs.trajectory.flown import cut_tour, flown_tour, inward_joins
+from gcs.trajectory.flown import cut_tour, flown_tour, inward_joins, tour_cuts
 
 GRID = GridConfig()
 R_IJ = 600.0
@@ -86,3 +89,30 @@ def test_inward_joins_put_every_slot_at_the_track_ends_no_farther_out_than_its_o
         for end in (track[0, :2], track[-1, :2]):
             assert np.all((end + f.offsets_m[:, :2])[:, 1] <= spots[:, 1] + 1e-6)
     assert any(_columns_clear(j[2], spots, f) for j in joins)
+
+
+def test_the_row_along_the_tours_arms_lets_a_cut_of_the_exact_tour_through_the_screen_and_the_full_check():
+    """HPs round the row: the tour leaves the head's spot sideways, so no cut passes with the row pointing
+    home (above); laid from the head's spot along the bisector of the tour's departure and return, lower
+    UAVs farther, a cut far enough along the tour keeps every path the row spacing apart."""
+    cfg = SwarmConfig(tails=4)
+    f = swarm.build_formation(cfg, GRID, R_IJ)
+    home_row = swarm.launch_spots(f, cfg, bearing_deg=0.0)
+    vg = visibility_graph([shapely.box(-50.0, 500.0, 50.0, 600.0)])
+    tour = flown_tour(vg, home_row[0], np.array([[-700.0, 300.0], [0.0, 900.0], [700.0, 300.0]]), 160.0)
+    spots = _row_along_arms(f, cfg, home_row[0], tour)
+    assert np.allclose(spots[0], home_row[0])
+    up = f.offsets_m[:, 2]
+    out = spots - spots[0]
+    assert np.allclose(np.hypot(*out.T), cfg.launch_spacing_m * np.argsort(np.argsort(-up)))   # lowest farthest
+    cuts = tour_cuts(tour, (0.0, 40.0, 120.0, 300.0), (0.0, 40.0, 120.0, 300.0))
+    assert not any(_columns_clear(track, home_row, f) for track, _ in cuts.values())
+    through = [track for track, _ in cuts.values() if _columns_clear(track, spots, f)]
+    assert through and (0, 0) not in [ij for ij, (t, _) in cuts.items() if _columns_clear(t, spots, f)]
+    for track in through:
+        xy = np.vstack([spots[0], track[:, :2], spots[0]])
+        assert np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() == pytest.approx(tour.length_m)   # the tour
+        paths = swarm.swarm_paths(track, f, spots)
+        assert swarm.check_separation(paths, f) >= f.min_separation_m
+        open_site = SimpleNamespace(obstacles=[], nofly=[])
+        assert launch_tolerance_m(open_site, f, paths, 10.0, 100.0) >= (cfg.launch_spacing_m - f.min_separation_m) / 2

@@ -148,13 +148,14 @@ def test_random_paper_scenarios_fly_above_the_bound_and_within_2_percent_of_it(t
     assert man["route"]["flown"] == "exact"
 
 
-def test_the_scenario_whose_hps_ring_the_row_flies_within_2_5_percent(tmp_path):
+def test_the_scenario_whose_hps_ring_the_row_flies_within_2_percent(tmp_path):
     """Seed 11: for every row bearing the tour leaves the head's spot and comes back to it at 90-120 degrees
-    from the row's inward direction, so a track starting on the tour would fly the lower UAVs' transits
-    past the higher ones' climbs (launch tolerance 0.0 m instead of 2.5 m).  The track's ends join the
-    row's inner side instead: 1.022 x the bound, not the 1.02 issue 14 asks for; pinned here."""
+    from the row's inward direction, so with the row pointing home a track starting on the tour would fly
+    the lower UAVs' transits past the higher ones' climbs (launch tolerance 0.0 m instead of 2.5 m), and
+    joins to the row's inner side cost 2.2 %.  The row laid from the head's spot along the tour's
+    departure and return (lower UAVs farther) lets a cut of the exact tour through with 2.5 m kept."""
     ratio, man = _scenario_ratio(tmp_path, 11)
-    assert 1.0 - 1e-6 <= ratio <= 1.025, ratio
+    assert 1.0 - 1e-6 <= ratio <= 1.02, ratio
     assert man["route"]["flown"] == "exact" and man["limits"]["launch_tolerance_m"] >= 2.5
 
 
