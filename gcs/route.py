@@ -200,13 +200,29 @@ def _row_along_arms(formation, swarm_cfg, head_m, tour):
     return row_from_head(formation, swarm_cfg, head_m, w) if np.hypot(*w) > 0.1 else None
 
 
+def _arm_rows(formation, swarm_cfg, radial, tour_from) -> list:
+    """[(spots, tour)]: for every spot of the radial rows ``radial`` as the head's, the exact tour from it
+    (``tour_from(head_m)``, None when there is none) and the row along its arms (:func:`_row_along_arms`),
+    kept when every spot stands where the radial rows' spots may (between their nearest and farthest
+    from home: the launch zone, :func:`gcs.boundary.launch_reach_m`)."""
+    reach = np.hypot(*np.vstack(radial).T)
+    lo, hi = float(reach.min()) - 1e-6, float(reach.max()) + 1e-6
+    out = []
+    for head_m in np.vstack(radial):
+        tour = tour_from(head_m)
+        row = None if tour is None else _row_along_arms(formation, swarm_cfg, head_m, tour)
+        if row is not None and np.all((np.hypot(*row.T) >= lo) & (np.hypot(*row.T) <= hi)):
+            out.append((row, tour))
+    return out
+
+
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
     """Fly ``route``'s HPs on the exact geometry (:mod:`gcs.trajectory.flown`) when the flight checks out.
 
     For every launch-row bearing (or the configured spots), the exact shortest closed tour from the
-    head's launch spot through the HPs at the HP level, either way round, from that row and from the row
-    laid from the same head's spot along the tour's departure and return (:func:`_row_along_arms`,
-    tried after it on the same tour; not with configured spots or bearing); the formation's track is
+    head's launch spot through the HPs at the HP level, either way round; unless the spots or the
+    bearing are configured, also from every spot of those rows as the head's, with the row laid along
+    the tour's departure and return inside the launch zone (:func:`_arm_rows`); the formation's track is
     that tour less its first and last few metres, the transits from and to the row running along it
     (:func:`gcs.trajectory.flown.cut_tour`), so the head flies that tour, its bound.  Candidates
     are tried shortest head flight first, then, as a last resort, the exact tour from the home cube
@@ -218,7 +234,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import cruise_zones, flown_tour, inward_joins, reversed_tour, tour_cuts
+    from .trajectory.flown import FlownTour, cruise_zones, flown_tour, inward_joins, reversed_tour, tour_cuts
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -229,22 +245,31 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     except (ValueError, PlanningError):
         return None
     fixed = cfg.swarm.launch_spots_m is not None or cfg.swarm.launch_bearing_deg is not None
-    rows = [launch_spots(formation, cfg.swarm, bearing_deg=None if b is None else float(b))
-            for b in ([None] if fixed else np.arange(0.0, 360.0, _BEARING_STEP_DEG))]
+    radial = [launch_spots(formation, cfg.swarm, bearing_deg=None if b is None else float(b))
+              for b in ([None] if fixed else np.arange(0.0, 360.0, _BEARING_STEP_DEG))]
     named = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
     near = shapely.STRtree(named) if named else None        # rows with a spot by an obstacle cannot fly
-    rows = [s for s in rows if near is None or not len(
-        near.query(shapely.points(np.asarray(s)), predicate="dwithin", distance=cfg.grid.clearance_m)[0])]
-    tours = []
-    for spots in rows:
-        try:
-            tours.append((spots, flown_tour(vg, spots[0], hps_m, z)))
-        except PlanningError:
-            continue
-    along = [] if fixed else [(row, tour) for row, tour in (
-        (_row_along_arms(formation, cfg.swarm, spots[0], tour), tour) for spots, tour in tours)
-        if row is not None and (near is None or not len(near.query(
-            shapely.points(row), predicate="dwithin", distance=cfg.grid.clearance_m)[0]))]
+
+    def clear(spots):
+        return near is None or not len(near.query(shapely.points(np.asarray(spots)), predicate="dwithin",
+                                                  distance=cfg.grid.clearance_m)[0])
+
+    known: dict[tuple[float, float], FlownTour | None] = {}
+
+    def tour_from(head_m):
+        key = (round(float(head_m[0]), 6), round(float(head_m[1]), 6))
+        if key not in known:
+            try:
+                known[key] = flown_tour(vg, head_m, hps_m, z)
+            except PlanningError:
+                known[key] = None
+        return known[key]
+
+    rows = [s for s in radial if clear(s)]
+    tours = [(spots, tour_from(spots[0])) for spots in rows]
+    tours = [(spots, tour) for spots, tour in tours if tour is not None]
+    along = [] if fixed else [(row, tour) for row, tour in _arm_rows(formation, cfg.swarm, radial, tour_from)
+                              if clear(row)]
 
     def cuts():         # the tour from the head's spot, the transits along its first and last segments
         ways = [(tour.length_m, k, way, spots) for k, (spots, tour, way) in enumerate(

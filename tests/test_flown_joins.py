@@ -11,11 +11,11 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs import swarm
+from gcs import boundary, swarm
 from gcs.config import GridConfig, SwarmConfig
 from gcs.errors import SafetyError
 from gcs.launch import launch_tolerance_m
-from gcs.route import _columns_clear, _row_along_arms
+from gcs.route import _arm_rows, _columns_clear, _row_along_arms
 from gcs.trajectory.anyangle import visibility_graph
 from gcs.trajectory.flown import cut_tour, flown_tour, inward_joins, tour_cuts
 
@@ -116,3 +116,20 @@ def test_the_row_along_the_tours_arms_lets_a_cut_of_the_exact_tour_through_the_s
         assert swarm.check_separation(paths, f) >= f.min_separation_m
         open_site = SimpleNamespace(obstacles=[], nofly=[])
         assert launch_tolerance_m(open_site, f, paths, 10.0, 100.0) >= (cfg.launch_spacing_m - f.min_separation_m) / 2
+
+
+def test_the_rows_along_the_arms_stand_in_the_launch_zone_with_the_head_on_a_radial_rows_spot():
+    cfg = SwarmConfig(tails=4)
+    f = swarm.build_formation(cfg, GRID, R_IJ)
+    radial = [swarm.launch_spots(f, cfg, bearing_deg=b) for b in (0.0, 90.0, 180.0, 270.0)]
+    vg = visibility_graph([shapely.box(-50.0, 500.0, 50.0, 600.0)])
+    hps = np.array([[-700.0, 300.0], [0.0, 900.0], [700.0, 300.0]])
+    rows = _arm_rows(f, cfg, radial, lambda head: flown_tour(vg, head, hps, 160.0))
+    assert rows
+    reach = boundary.launch_reach_m(f, cfg)
+    spots_of_radial = np.vstack(radial)
+    for spots, tour in rows:
+        assert np.all(np.hypot(*spots.T) <= reach + 1e-6)
+        assert np.all(np.hypot(*spots.T) >= reach - (f.size - 1) * cfg.launch_spacing_m - 1e-6)
+        assert np.min(np.hypot(*(spots_of_radial - spots[0]).T)) < 1e-9
+        assert np.allclose(tour.track_m[0, :2], spots[0])
