@@ -13,6 +13,7 @@ leg is finally smoothed into a few straight, clearance-checked segments.
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import itertools
 from dataclasses import dataclass
 from typing import Callable
@@ -200,20 +201,47 @@ def _row_along_arms(formation, swarm_cfg, head_m, tour):
     return row_from_head(formation, swarm_cfg, head_m, w) if np.hypot(*w) > 0.1 else None
 
 
-def _arm_rows(formation, swarm_cfg, radial, tour_from) -> list:
-    """[(spots, tour)]: for every spot of the radial rows ``radial`` as the head's, the exact tour from it
-    (``tour_from(head_m)``, None when there is none) and the row along its arms (:func:`_row_along_arms`),
-    kept when every spot stands where the radial rows' spots may (between their nearest and farthest
-    from home: the launch zone, :func:`gcs.boundary.launch_reach_m`)."""
-    reach = np.hypot(*np.vstack(radial).T)
-    lo, hi = float(reach.min()) - 1e-6, float(reach.max()) + 1e-6
+def _arm_rows(formation, swarm_cfg, radial_row, tour_from, reach_m: tuple[float, float]) -> list:
+    """[(spots, tour)]: for every spot of the radial row ``radial_row`` as the head's, the exact tour from
+    it (``tour_from(head_m)``, None when there is none) and the row along its arms
+    (:func:`_row_along_arms`), kept when every spot stands ``reach_m`` = (nearest, farthest) from home,
+    where the radial rows' spots may (the launch zone, :func:`gcs.boundary.launch_reach_m`)."""
+    lo, hi = reach_m[0] - 1e-6, reach_m[1] + 1e-6
     out = []
-    for head_m in np.vstack(radial):
+    for head_m in np.asarray(radial_row, dtype=float):
         tour = tour_from(head_m)
         row = None if tour is None else _row_along_arms(formation, swarm_cfg, head_m, tour)
         if row is not None and np.all((np.hypot(*row.T) >= lo) & (np.hypot(*row.T) <= hi)):
             out.append((row, tour))
     return out
+
+
+def _shortest_first(tours, arm_rows):
+    """(spots, way) of every tour in ``tours`` ([(row index, spots, tour)]) either way round, shortest first,
+    and of the rows ``arm_rows(row index)`` adds ([(spots, tour)]): a row's are added, lazily, when its own
+    tour comes up (its other head spots' tours then computed), those of a row without a tour last."""
+    from .trajectory.flown import reversed_tour
+
+    heap, seq, grown = [], itertools.count(), set()
+
+    def push(r, spots, tour):
+        for way in (tour, reversed_tour(tour)):
+            heapq.heappush(heap, (tour.length_m, next(seq), r, spots, way))
+
+    for r, spots, tour in tours:
+        if tour is not None:
+            push(r, spots, tour)
+    late = [r for r, _s, tour in tours if tour is None]
+    while heap or late:
+        if not heap:
+            r = late.pop(0)
+        else:
+            _m, _k, r, spots, way = heapq.heappop(heap)
+            yield spots, way
+        if r is not None and r not in grown:
+            grown.add(r)
+            for spots, tour in arm_rows(r):
+                push(None, spots, tour)
 
 
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
@@ -234,7 +262,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import FlownTour, cruise_zones, flown_tour, inward_joins, reversed_tour, tour_cuts
+    from .trajectory.flown import FlownTour, cruise_zones, flown_tour, inward_joins, tour_cuts
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -250,14 +278,16 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     named = [o.footprint for o in site.obstacles] + [z.footprint for z in site.nofly]
     near = shapely.STRtree(named) if named else None        # rows with a spot by an obstacle cannot fly
 
-    def clear(spots):
+    def clear(spots, room_m=0.0):       # every spot farther than the clearance (+ room_m) from them
         return near is None or not len(near.query(shapely.points(np.asarray(spots)), predicate="dwithin",
-                                                  distance=cfg.grid.clearance_m)[0])
+                                                  distance=cfg.grid.clearance_m + room_m)[0])
 
     known: dict[tuple[float, float], FlownTour | None] = {}
 
-    def tour_from(head_m):
+    def tour_from(head_m):      # None from a spot by an obstacle or a no-fly zone, or with no tour
         key = (round(float(head_m[0]), 6), round(float(head_m[1]), 6))
+        if key not in known and not clear([head_m]):
+            known[key] = None
         if key not in known:
             try:
                 known[key] = flown_tour(vg, head_m, hps_m, z)
@@ -265,16 +295,17 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
                 known[key] = None
         return known[key]
 
-    rows = [s for s in radial if clear(s)]
-    tours = [(spots, tour_from(spots[0])) for spots in rows]
-    tours = [(spots, tour) for spots, tour in tours if tour is not None]
-    along = [] if fixed else [(row, tour) for row, tour in _arm_rows(formation, cfg.swarm, radial, tour_from)
-                              if clear(row)]
+    rows = [(r, s, tour_from(s[0]) if clear(s) else None) for r, s in enumerate(radial)]
+    tours = [(spots, tour) for _r, spots, tour in rows if tour is not None]
+    reach = np.hypot(*np.vstack(radial).T)
+    room = (_row_spacing_m(radial[0], formation) - formation.min_separation_m) / 2
+
+    def arm_rows(r):    # a row along the arms also leaves its vehicles the room off their spots its spacing gives
+        return [] if fixed else [(row, tour) for row, tour in _arm_rows(
+            formation, cfg.swarm, radial[r], tour_from, (float(reach.min()), float(reach.max()))) if clear(row, room)]
 
     def cuts():         # the tour from the head's spot, the transits along its first and last segments
-        ways = [(tour.length_m, k, way, spots) for k, (spots, tour, way) in enumerate(
-            (s, t, w) for s, t in tours + along for w in (t, reversed_tour(t)))]
-        for _m, _k, way, spots in sorted(ways, key=lambda c: c[:2]):
+        for spots, way in _shortest_first(rows, arm_rows):
             for _ij, cut in sorted(tour_cuts(way, _CUTS_M, _CUTS_M).items()):
                 yield way.order, cut, spots
 
@@ -294,8 +325,10 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         for _r, _k, spots in sorted(out, key=lambda c: c[:2]):
             yield home.order, (home.track_m, home.hp_vertex), spots
 
-    tries, need = 0, {id(s): _row_spacing_m(s, formation) for s in rows + [row for row, _ in along]}
+    tries, need = 0, {}
     for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
+        if id(spots) not in need:
+            need[id(spots)] = _row_spacing_m(spots, formation)
         if not _columns_clear(track, spots, formation, need[id(spots)]):
             continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),

@@ -124,9 +124,10 @@ def test_the_rows_along_the_arms_stand_in_the_launch_zone_with_the_head_on_a_rad
     radial = [swarm.launch_spots(f, cfg, bearing_deg=b) for b in (0.0, 90.0, 180.0, 270.0)]
     vg = visibility_graph([shapely.box(-50.0, 500.0, 50.0, 600.0)])
     hps = np.array([[-700.0, 300.0], [0.0, 900.0], [700.0, 300.0]])
-    rows = _arm_rows(f, cfg, radial, lambda head: flown_tour(vg, head, hps, 160.0))
-    assert rows
     reach = boundary.launch_reach_m(f, cfg)
+    rows = [row for r in radial for row in _arm_rows(f, cfg, r, lambda head: flown_tour(vg, head, hps, 160.0),
+                                                     (reach - (f.size - 1) * cfg.launch_spacing_m, reach))]
+    assert rows
     spots_of_radial = np.vstack(radial)
     for spots, tour in rows:
         assert np.all(np.hypot(*spots.T) <= reach + 1e-6)
