@@ -204,8 +204,8 @@ def _row_along_arms(formation, swarm_cfg, head_m, tour):
 def _arm_rows(formation, swarm_cfg, radial_row, tour_from, reach_m: tuple[float, float]) -> list:
     """[(spots, tour)]: for every spot of the radial row ``radial_row`` as the head's, the exact tour from
     it (``tour_from(head_m)``, None when there is none) and the row along its arms
-    (:func:`_row_along_arms`), kept when every spot stands ``reach_m`` = (nearest, farthest) from home,
-    where the radial rows' spots may (the launch zone, :func:`gcs.boundary.launch_reach_m`)."""
+    (:func:`_row_along_arms`), kept when every spot stands within ``reach_m`` = (nearest, farthest) from
+    home, where the radial rows' spots stand (the launch zone, :func:`gcs.boundary.launch_reach_m`)."""
     lo, hi = reach_m[0] - 1e-6, reach_m[1] + 1e-6
     out = []
     for head_m in np.asarray(radial_row, dtype=float):
