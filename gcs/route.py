@@ -244,39 +244,6 @@ def _shortest_first(tours, arm_rows):
                 push(None, spots, tour)
 
 
-def _transits_screened(way, spots, formation, need_m: float) -> list:
-    """The cuts of ``way`` over ``_CUTS_M`` × ``_CUTS_M`` (:func:`gcs.trajectory.flown.tour_cuts`, in its
-    order) less those whose transit out or back alone fails :func:`_columns_clear` (so would the whole
-    flight's): each start and each end is screened once, not with every other."""
-    from .trajectory.flown import TourCuts
-
-    cuts = TourCuts(way)
-    n = len(_CUTS_M)
-    ok = _transits_clear(np.array([cuts.at(a) for a in _CUTS_M] + [cuts.at(cuts.s[-1] - b) for b in _CUTS_M]),
-                         spots, formation, need_m)
-    return [c for c in (cuts.cut(_CUTS_M[i], _CUTS_M[j]) for i in range(n) if ok[i] for j in range(n) if ok[n + j])
-            if c is not None]
-
-
-def _transits_clear(points, spots, formation, need_m: float) -> np.ndarray:
-    """For every head point (east, north) where a track could start or end: whether every UAV's level
-    transit between its spot and its slot there keeps ``need_m`` horizontally from every higher UAV's
-    spot (:func:`_columns_clear` of that one-point track, all points at once)."""
-    spots = np.asarray(spots, dtype=float)
-    up = formation.offsets_m[:, 2]
-    ok = np.ones(len(points), dtype=bool)
-    for i in range(formation.size):
-        higher = spots[up > up[i] + 1e-9]
-        if not len(higher):
-            continue
-        d = np.asarray(points, dtype=float)[:, :2] + formation.offsets_m[i, :2] - spots[i]      # (P, 2)
-        rel = higher - spots[i]                                                                 # (H, 2)
-        t = np.clip(rel @ d.T / np.maximum(np.einsum("pc,pc->p", d, d), 1e-12), 0.0, 1.0)       # (H, P)
-        gap = np.hypot(*(rel[:, None, :] - t[..., None] * d[None]).transpose(2, 0, 1))
-        ok &= gap.min(axis=0) >= need_m
-    return ok
-
-
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
     """Fly ``route``'s HPs on the exact geometry (:mod:`gcs.trajectory.flown`) when the flight checks out.
 
@@ -295,7 +262,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import FlownTour, cruise_zones, flown_tour, inward_joins
+    from .trajectory.flown import FlownTour, cruise_zones, flown_tour, inward_joins, tour_cuts
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -337,16 +304,9 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         return [] if fixed else [(row, tour) for row, tour in _arm_rows(
             formation, cfg.swarm, radial[r], tour_from, (float(reach.min()), float(reach.max()))) if clear(row, room)]
 
-    need: dict[int, float] = {}
-
-    def need_of(spots):
-        if id(spots) not in need:
-            need[id(spots)] = _row_spacing_m(spots, formation)
-        return need[id(spots)]
-
     def cuts():         # the tour from the head's spot, the transits along its first and last segments
         for spots, way in _shortest_first(rows, arm_rows):
-            for cut in _transits_screened(way, spots, formation, need_of(spots)):
+            for _ij, cut in sorted(tour_cuts(way, _CUTS_M, _CUTS_M).items()):
                 yield way.order, cut, spots
 
     def joins():        # its first and last legs replaced by joins to the row's inner side
@@ -365,9 +325,11 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         for _r, _k, spots in sorted(out, key=lambda c: c[:2]):
             yield home.order, (home.track_m, home.hp_vertex), spots
 
-    tries = 0
+    tries, need = 0, {}
     for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
-        if not _columns_clear(track, spots, formation, need_of(spots)):
+        if id(spots) not in need:
+            need[id(spots)] = _row_spacing_m(spots, formation)
+        if not _columns_clear(track, spots, formation, need[id(spots)]):
             continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
                                     hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)

@@ -15,7 +15,7 @@ from gcs import boundary, swarm
 from gcs.config import GridConfig, SwarmConfig
 from gcs.errors import SafetyError
 from gcs.launch import launch_tolerance_m
-from gcs.route import _arm_rows, _columns_clear, _row_along_arms, _row_spacing_m, _transits_clear
+from gcs.route import _arm_rows, _columns_clear, _row_along_arms
 from gcs.trajectory.anyangle import visibility_graph
 from gcs.trajectory.flown import cut_tour, flown_tour, inward_joins, tour_cuts
 
@@ -134,15 +134,3 @@ def test_the_rows_along_the_arms_stand_in_the_launch_zone_with_the_head_on_a_rad
         assert np.all(np.hypot(*spots.T) >= reach - (f.size - 1) * cfg.launch_spacing_m - 1e-6)
         assert np.min(np.hypot(*(spots_of_radial - spots[0]).T)) < 1e-9
         assert np.allclose(tour.track_m[0, :2], spots[0])
-
-
-@settings(max_examples=40, deadline=None)
-@given(bearing=st.floats(0.0, 359.0), ends=st.lists(st.tuples(st.floats(-300, 300), st.floats(-300, 300)),
-                                                     min_size=1, max_size=6))
-def test_the_transit_screen_agrees_with_the_column_screen_of_one_point_tracks(bearing, ends):
-    cfg = SwarmConfig(tails=4)
-    f = swarm.build_formation(cfg, GRID, R_IJ)
-    spots = swarm.launch_spots(f, cfg, bearing_deg=bearing)
-    pts = np.array(ends)
-    assert list(_transits_clear(pts, spots, f, _row_spacing_m(spots, f))) == [
-        _columns_clear(p[None], spots, f) for p in pts]
