@@ -103,7 +103,7 @@ def _pair_distance(a: FollowedFlight, b: FollowedFlight):
     """Least distance between the sampled polylines of two flights (exact) and the closest points."""
     from scipy.spatial import cKDTree
 
-    from .swarm import _seg_seg
+    from .separation import closest_points
 
     pa, pb = a.points_m, b.points_m
     ta, tb = cKDTree(pa), cKDTree(pb)
@@ -116,7 +116,7 @@ def _pair_distance(a: FollowedFlight, b: FollowedFlight):
     si = np.clip(np.concatenate([i - 1, i, i - 1, i]), 0, max(len(pa) - 2, 0))
     sj = np.clip(np.concatenate([j - 1, j - 1, j, j]), 0, max(len(pb) - 2, 0))
     ea, eb = np.minimum(si + 1, len(pa) - 1), np.minimum(sj + 1, len(pb) - 1)
-    d, c1, c2 = _seg_seg(pa[si], pa[ea], pb[sj], pb[eb])
+    d, c1, c2 = closest_points(pa[si], pa[ea], pb[sj], pb[eb])
     k = int(np.argmin(d))
     return float(d[k]), np.array([c1[k], c2[k]])
 

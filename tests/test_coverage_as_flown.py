@@ -26,11 +26,10 @@ from gcs.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 LOITER_TIME = 19          # MAV_CMD_NAV_LOITER_TIME in the QGC WPL 110 text
-# The scenarios whose plans serve exactly Υ_Th as flown (margin 0 of 40 GUs) in the 30-plan sweep
-# `python bench/sweep_coverage_as_flown.py` (seeds 1-20 default, 1-5 k-means and greedy; all 30 pass):
-# the suite keeps the tightest; the bench script runs the whole sweep and ranks the margins.
-SEEDS = (2, 4, 11, 13, 20)
-METHOD_SEEDS = (2, 4)
+# Issue 11's acceptance set: the default plan of every paper scenario 1-20, and k-means and greedy on 1-5.
+# (`python bench/sweep_coverage_as_flown.py` runs the same 30 plans and ranks their margins.)
+SEEDS = tuple(range(1, 21))
+METHOD_SEEDS = tuple(range(1, 6))
 
 
 def d_jm_m(radio: dict) -> float:
