@@ -11,6 +11,7 @@ ceiling; other load on the machine lowers it.
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -45,7 +46,8 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=4, help="scenario seeds per sweep (default 4)")
     ap.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the figures as JSON")
     args = ap.parse_args()
-    result: dict = {"seeds": args.seeds, "sweeps": {}}
+    result: dict = {"seeds": args.seeds, "cpus": os.cpu_count(),
+                    "load_average_before": [round(x, 2) for x in os.getloadavg()], "sweeps": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for k, (name, (cmd, csv_name, tasks)) in enumerate(sweeps(args.seeds).items()):
             a, b = Path(tmp) / f"{k}-serial", Path(tmp) / f"{k}-jobs2"
@@ -55,6 +57,8 @@ def main() -> int:
             result["sweeps"][name] = {"tasks": tasks, "serial_s": serial, "jobs2_s": jobs2, "identical": same}
             print(f"{name:45s} {tasks:3d} tasks  serial {serial:7.1f} s  --jobs 2 {jobs2:7.1f} s  "
                   f"speed-up x{serial / jobs2:.2f}  identical CSV: {same}", flush=True)
+    result["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    print(f"load average before {result['load_average_before'][0]:.2f}, after {result['load_average_after'][0]:.2f}")
     write_json(args.json, result)
     return 0
 

@@ -161,6 +161,8 @@ def sweep_speedup() -> str:
     for name, d in r["sweeps"].items():
         out.append(f"| {name} | {d['tasks']} | {d['serial_s']:.1f} s | {d['jobs2_s']:.1f} s | "
                    f"×{d['serial_s'] / d['jobs2_s']:.2f} | {'yes' if d['identical'] else 'NO'} |")
+    out += ["", f"`python bench/bench_experiments.py --json bench/results/sweep.json`: {r['cpus']} CPUs, "
+            f"{_load(r)}; each run is a fresh `gcs experiment` process (worker start-up and imports included)."]
     return "\n".join(out)
 
 
