@@ -185,6 +185,43 @@ def _columns_clear(track, spots, formation, need_m: float | None = None) -> bool
     return True
 
 
+def _transits_clear(firsts, lasts, spots, formation, need_m: float) -> np.ndarray:
+    """The part of :func:`_columns_clear` a cut decides before it is built, for m cuts at once (their
+    tracks' first and last points, (m, 2) each): whether every lower UAV's transits (its spot to the
+    track's first point, the last point back) keep ``need_m`` from every higher UAV's spot, less 1e-5 m
+    (a cut may drop a point within 1e-6 m of the one before it), so that a cut this refuses would also
+    be refused by :func:`_columns_clear`.  Returns (m,) booleans."""
+    spots = np.asarray(spots, dtype=float)
+    slots = formation.offsets_m[:, :2]
+    up = formation.offsets_m[:, 2]
+    above = up[None, :] > up[:, None] + 1e-9                       # (UAV, UAV above it)
+    higher = np.vstack([above, above])                              # transit k is UAV k mod n's
+    f, la = np.asarray(firsts, dtype=float)[:, None, :], np.asarray(lasts, dtype=float)[:, None, :]
+    p = np.concatenate([np.broadcast_to(spots, f.shape[:1] + spots.shape), la + slots], axis=1)  # (m, 2n, 2)
+    d = np.concatenate([f + slots - spots, spots - la - slots], axis=1)
+    rel = spots[None, None, :, :] - p[:, :, None, :]                # (cut, transit, spot, xy)
+    t = np.clip(np.einsum("mkjc,mkc->mkj", rel, d)
+                / np.maximum(np.einsum("mkc,mkc->mk", d, d), 1e-12)[..., None], 0.0, 1.0)
+    gap = np.hypot(*np.moveaxis(rel - t[..., None] * d[:, :, None, :], -1, 0))
+    return ~np.any((gap < need_m - 1e-5) & higher[None], axis=(1, 2))
+
+
+def _screened_cuts(way, spots, formation):
+    """(track, hp_vertex) of every cut of ``way`` (:func:`gcs.trajectory.flown.tour_cuts`'s, in its
+    order) whose transits pass :func:`_transits_clear`; the others are never built."""
+    from .trajectory.flown import TourCuts
+    cuts = TourCuts(way)
+    spans = [(a_m, b_m, span) for a_m in _CUTS_M for b_m in _CUTS_M
+             if (span := cuts.span(a_m, b_m)) is not None]
+    if not spans:
+        return
+    ok = _transits_clear([cuts.at(sp[0]) for _a, _b, sp in spans], [cuts.at(sp[1]) for _a, _b, sp in spans],
+                         spots, formation, _row_spacing_m(spots, formation))
+    for (a_m, b_m, _span), keep in zip(spans, ok):
+        if keep:
+            yield cuts.cut(a_m, b_m)
+
+
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
     """Fly ``route``'s HPs on the exact geometry (:mod:`gcs.trajectory.flown`) when the flight checks out.
 
@@ -201,7 +238,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
     """
     from .errors import PlanningError
     from .swarm import formation_radius_m, launch_spots
-    from .trajectory.flown import cruise_zones, flown_tour, inward_joins, reversed_tour, tour_cuts
+    from .trajectory.flown import cruise_zones, flown_tour, inward_joins, reversed_tour
 
     if not route.hp_vertex or np.ptp(route.polyline_m[list(route.hp_vertex), 2]) > 0:
         return None
@@ -229,7 +266,7 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         ways = [(tour.length_m, k, way, spots) for k, (spots, tour, way) in enumerate(
             (s, t, w) for s, t in tours for w in (t, reversed_tour(t)))]
         for _m, _k, way, spots in sorted(ways, key=lambda c: c[:2]):
-            for _ij, cut in sorted(tour_cuts(way, _CUTS_M, _CUTS_M).items()):
+            for cut in _screened_cuts(way, spots, formation):
                 yield way.order, cut, spots
 
     def joins():        # its first and last legs replaced by joins to the row's inner side
