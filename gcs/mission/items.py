@@ -91,6 +91,10 @@ def _f32_key(v: float):
     return ("nan",) if math.isnan(v) else (v + 0.0,)
 
 
+_INT_FIELDS = (("seq", 0, 65535), ("frame", 0, 255), ("command", 0, 65535), ("x", *_INT32), ("y", *_INT32),
+               ("autocontinue", 0, 1), ("current", 0, 1), ("mission_type", 0, 255))
+
+
 @dataclass(frozen=True, eq=False)
 class MissionItem:
     """One ``MISSION_ITEM_INT``: x/y int32 (1e-7 deg in global frames), params and z float32 on the wire.
@@ -114,17 +118,17 @@ class MissionItem:
     mission_type: int = mavlink2.MAV_MISSION_TYPE_MISSION
 
     def __post_init__(self) -> None:
+        # the fields already of the right type and range are kept as they are (the plan builds thousands);
+        # the others go through the converters, which also word the error
         put = object.__setattr__
-        put(self, "seq", _int_field(self.seq, "seq", 0, 65535))
-        put(self, "frame", _int_field(self.frame, f"seq {self.seq} frame", 0, 255))
-        put(self, "command", _int_field(self.command, f"seq {self.seq} command", 0, 65535))
+        for name, lo, hi in _INT_FIELDS:
+            v = getattr(self, name)
+            if type(v) is not int or not lo <= v <= hi:
+                put(self, name, _int_field(v, name if name == "seq" else f"seq {self.seq} {name}", lo, hi))
         for name in ("param1", "param2", "param3", "param4", "z"):
-            put(self, name, _f32_param(getattr(self, name), f"seq {self.seq} {name}"))
-        put(self, "x", _int_field(self.x, f"seq {self.seq} x", *_INT32))
-        put(self, "y", _int_field(self.y, f"seq {self.seq} y", *_INT32))
-        put(self, "autocontinue", _int_field(self.autocontinue, f"seq {self.seq} autocontinue", 0, 1))
-        put(self, "current", _int_field(self.current, f"seq {self.seq} current", 0, 1))
-        put(self, "mission_type", _int_field(self.mission_type, f"seq {self.seq} mission_type", 0, 255))
+            v = getattr(self, name)
+            if type(v) is not float or not (v != v or abs(v) < _F32_OVERFLOW):
+                put(self, name, _f32_param(v, f"seq {self.seq} {name}"))
 
     def _key(self):
         return (self.seq, self.frame, self.command, *map(_f32_key, self.params), self.x, self.y,
