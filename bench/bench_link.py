@@ -22,6 +22,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
+import platform
 import statistics
 import subprocess
 import tempfile
@@ -192,6 +194,8 @@ def bench_speed(n_items: int, repeats: int) -> None:
     paces = [("none: answers at once", {}),
              ("main loop 400 Hz (`--loop-hz 400`, ArduCopter's)", {"loop_hz": 400.0}),
              ("400 Hz + 1 ms processing (`--processing-ms 1`)", {"loop_hz": 400.0, "processing_ms": 1.0})]
+    print(f"machine: {os.cpu_count()} CPUs, Python {platform.python_version()}; load average before "
+          f"{os.getloadavg()[0]:.2f} (1 min)")
     print(f"[4] {len(mission.items)}-item upload over TCP loopback, mock in its own process, {repeats} runs per "
           "client (upload: median, min–max; latencies in ms: median / p90 / p99 / max):\n")
     print("| vehicle pace | client | upload | vehicle-seen wait per item | gcs's own response |")

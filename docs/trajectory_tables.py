@@ -14,6 +14,8 @@ picks a renderer below, which reads only its source file under ``bench/results/`
   scale                                   ``python bench/bench_scale.py --json bench/results/scale.json``
   plan-speed                              ``python bench/bench_plan.py --repeat 3 > bench/results/bench_plan.txt``
                                           (and ``bench_plan_before.txt``: the same script on the tree before)
+  link-speed                              ``python bench/bench_link.py --speed --runs 5 > bench/results/link_speed.txt``
+                                          (its printed output: the table and the load average)
   startup                                 ``python bench/bench_startup.py --repeat 5 --json bench/results/startup.json``
                                           and ``python bench/bench_plan.py --repeat 3 --json bench/results/plan.json``
 """
@@ -244,9 +246,17 @@ def startup() -> str:
     return "\n".join(out)
 
 
+def link_speed() -> str:
+    """bench/bench_link.py --speed as printed: its table, and the machine line."""
+    lines = (RESULTS / "link_speed.txt").read_text().splitlines()
+    table = [line for line in lines if line.startswith("|")]
+    machine = [line for line in lines if line.startswith("machine:")]
+    return "\n".join(table + ([""] + machine if machine else []))
+
+
 RENDERERS = {"qlearning-methods": qlearning_methods, "fig4": fig4,
              "fig5": fig5, "route-bound": route_bound, "sweep-speedup": sweep_speedup, "scale": scale,
-             "plan-speed": plan_speed, "startup": startup}
+             "plan-speed": plan_speed, "startup": startup, "link-speed": link_speed}
 _BLOCK = re.compile(r"(<!-- generated:([\w-]+) -->\n)(.*?)(<!-- /generated:\2 -->)", re.S)
 
 
