@@ -14,8 +14,8 @@ Methods (``DeployConfig.method``, ``--hp-method``):
       programme (HiGHS, :mod:`gcs._highs`) over the same candidates.
 
 The default is ``exact``: on the Fig. 3 scenarios (100 instances, docs/fig3/) it
-reaches Υ_Th = 0.9 as flown with 4.15 HPs on average against 4.23 for
-greedy and 5.28 for K-means (4.04 in the paper's disc model) — figures
+reaches Υ_Th = 0.9 as flown with 4.16 HPs on average against 4.33 for
+greedy and 5.33 for K-means (4.04 in the paper's disc model) — figures
 regenerated from the CSVs by docs/readme_tables.py.  The fewest-HP search
 runs within one time budget (:mod:`gcs.hp_search`): greedy + local search, an LP lower
 bound, and the exact programme where tractable; it reports its bound and gap.
