@@ -364,9 +364,9 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
 
     tries, need = 0, {}
     for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
-        if id(spots) not in need:
-            need[id(spots)] = _row_spacing_m(spots, formation)
-        if not _columns_clear(track, spots, formation, need[id(spots)]):
+        if id(spots) not in need:        # the row kept with it: its id is not reused while cached
+            need[id(spots)] = (spots, _row_spacing_m(spots, formation))
+        if not _columns_clear(track, spots, formation, need[id(spots)][1]):
             continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
                                     hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)
