@@ -201,19 +201,27 @@ def _bench_plan(name: str) -> dict:
 
 
 def plan_speed() -> str:
-    """bench/bench_plan.py before and after, as printed: one row per tree and site."""
+    """bench/bench_plan.py on the tree before issue 11 and on this one, as printed: one row per tree and
+    site, and this version's time as a multiple of the one before (issue 11 asks for at most 1.5 x)."""
     out = ["| tree | site | cold: wall / CPU s | peak RSS MiB | warm: wall / CPU s | load average (1 min) before → after |",
            "|---|---|---|---|---|---|"]
-    for name, label in (("bench_plan_before.txt", "before"), ("bench_plan.txt", "this version")):
-        r = _bench_plan(name)
+    runs = [(label, _bench_plan(name)) for name, label in (("bench_plan_before.txt", "before issue 11"),
+                                                            ("bench_plan.txt", "this version"))]
+    for label, r in runs:
         for site, f in r["sites"].items():
             out.append(f"| {label} ({r.get('tree', '?')}) | {site} | {f['cold']} / {f['cold_cpu']} | {f['rss']} | "
                        f"{f['warm']} / {f['warm_cpu']} | {r.get('before', '?')} → {r.get('after', '?')} |")
-    return "\n".join(out)
-
-
-#: issue 11's reference: the paper site's cold plan time before it (idle machine); its target is 1.5x that
-PLAN_BEFORE_ISSUE_11_S = 0.72
+    (_, old), (_, new) = runs
+    out.append("")
+    for site in new["sites"]:
+        if site in old["sites"]:
+            a, b = old["sites"][site], new["sites"][site]
+            ratio = {k: float(b[k]) / float(a[k]) for k in ("cold", "cold_cpu", "warm", "warm_cpu")}
+            worst = max(ratio.values())
+            out.append(f"{site}: this version ÷ before issue 11 = cold ×{ratio['cold']:.2f} (CPU ×{ratio['cold_cpu']:.2f}),"
+                       f" warm ×{ratio['warm']:.2f} (CPU ×{ratio['warm_cpu']:.2f}): "
+                       f"{'within' if worst <= 1.5 else '**beyond**'} issue 11's 1.5 ×.  ")
+    return "\n".join(out).rstrip()
 
 
 def _load(d: dict) -> str:
@@ -221,7 +229,7 @@ def _load(d: dict) -> str:
 
 
 def startup() -> str:
-    """Issue 10's start-up figures and issue 11's plan time, from bench_startup.py and bench_plan.py."""
+    """Issue 10's start-up figures and the plan time, from bench_startup.py and bench_plan.py."""
     s, p = _json("startup.json"), _json("plan.json")
     out = ["| fresh process | best | median | target |", "|---|---|---|---|"]
     for d in s["cases"]:
@@ -234,12 +242,8 @@ def startup() -> str:
             f"{s['imports_total_s']:.3f} s.", "",
             "| `gcs plan` | cold: fresh process, wall / CPU | peak RSS | warm: in-process, wall / CPU | traced peak |",
             "|---|---|---|---|---|"]
-    target = 1.5 * PLAN_BEFORE_ISSUE_11_S
     for d in p["sites"]:
-        site = d["site"]
-        note = (f" (issue 11: ≤ 1.5 × {PLAN_BEFORE_ISSUE_11_S:g} s = {target:.2f} s: "
-                f"{'met' if d['cold_s'] <= target else '**not met**'})" if site == "paper" else "")
-        out.append(f"| {site} | {d['cold_s']:.2f} / {d['cold_cpu_s']:.2f} s{note} | {d['peak_rss_mib']} MiB | "
+        out.append(f"| {d['site']} | {d['cold_s']:.2f} / {d['cold_cpu_s']:.2f} s | {d['peak_rss_mib']} MiB | "
                    f"{d['warm_s']:.2f} / {d['warm_cpu_s']:.2f} s | {d['traced_peak_mib']:.1f} MiB |")
     out += ["", f"`python bench/bench_plan.py --repeat {p['repeat']} --json bench/results/plan.json` on "
             f"{p.get('tree', '?')}, best of {p['repeat']} ({_load(p)})."]

@@ -274,8 +274,8 @@ def _screened_cuts(way, spots, formation):
              if (span := cuts.span(a_m, b_m)) is not None]
     if not spans:
         return
-    ok = _transits_clear([cuts.at(sp[0]) for _a, _b, sp in spans], [cuts.at(sp[1]) for _a, _b, sp in spans],
-                         spots, formation, _row_spacing_m(spots, formation))
+    starts, ends = cuts.at_many([sp[0] for _a, _b, sp in spans]), cuts.at_many([sp[1] for _a, _b, sp in spans])
+    ok = _transits_clear(starts, ends, spots, formation, _row_spacing_m(spots, formation))
     for (a_m, b_m, _span), keep in zip(spans, ok):
         if keep:
             yield cuts.cut(a_m, b_m)

@@ -134,3 +134,52 @@ def test_the_rows_along_the_arms_stand_in_the_launch_zone_with_the_head_on_a_rad
         assert np.all(np.hypot(*spots.T) >= reach - (f.size - 1) * cfg.launch_spacing_m - 1e-6)
         assert np.min(np.hypot(*(spots_of_radial - spots[0]).T)) < 1e-9
         assert np.allclose(tour.track_m[0, :2], spots[0])
+
+
+_ZONES = [shapely.box(100.0, -50.0, 200.0, 50.0), shapely.Polygon([(-150, 200), (-50, 260), (-120, 330)]),
+          shapely.box(250.0, 150.0, 290.0, 400.0)]
+
+
+@settings(max_examples=40, deadline=None)
+@given(p=st.tuples(st.floats(-400, 500), st.floats(-300, 500)),
+       targets=st.lists(st.tuples(st.floats(-400, 500), st.floats(-300, 500)), min_size=1, max_size=5))
+def test_the_paths_from_one_point_are_the_shortest_paths_the_whole_graph_gives(p, targets):
+    """paths_from (one point's links joined to the targets' precomputed fields) gives the distances of
+    shortest_paths (a Dijkstra over the corners and every node), and each path is a polyline of that
+    length from the point to its target entering no zone."""
+    from gcs.errors import UnreachableError
+    from gcs.trajectory.anyangle import paths_from, shortest_paths
+    vg = visibility_graph(_ZONES)
+    nodes = np.vstack([np.asarray(p)[None], np.asarray(targets)])
+    try:
+        dist, _paths = shortest_paths(vg, nodes)
+    except UnreachableError:
+        with pytest.raises(UnreachableError):
+            paths_from(visibility_graph(_ZONES), p, targets)
+        return
+    d, paths = paths_from(visibility_graph(_ZONES), p, targets)
+    assert np.allclose(d, dist[0, 1:], rtol=0, atol=1e-9)
+    shrunk = [z.buffer(-1e-3) for z in _ZONES]
+    for k, path in enumerate(paths):
+        assert np.allclose(path[0], p) and np.allclose(path[-1], targets[k])
+        assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() == pytest.approx(d[k], abs=1e-9)
+        if len(path) > 1 and np.linalg.norm(path[-1] - path[0]) > 1e-9:
+            assert not any(shapely.LineString(path).intersects(z) for z in shrunk)
+
+
+@settings(max_examples=60, deadline=None)
+@given(bearing=st.floats(0.0, 359.0), start=st.tuples(st.floats(-200, 200), st.floats(-200, 200)),
+       turn=st.tuples(st.floats(-600, 600), st.floats(-600, 600)))
+def test_the_transit_screen_never_refuses_a_flight_the_column_screen_lets_through(bearing, start, turn):
+    """_transits_clear (the cuts' transits, screened before the cuts are built) is a necessary part of
+    _columns_clear: whatever the full column screen accepts, it accepts."""
+    from gcs.route import _row_spacing_m, _transits_clear
+    cfg = SwarmConfig(tails=4)
+    f = swarm.build_formation(cfg, GRID, R_IJ)
+    spots = swarm.launch_spots(f, cfg, bearing_deg=bearing)
+    track = np.array([[*start, 160.0], [*turn, 160.0], [*(np.asarray(turn) * 0.5 + 300.0), 160.0]])
+    need = _row_spacing_m(spots, f)
+    ok = _transits_clear(track[:1, :2], track[-1:, :2], spots, f, need)
+    assert ok.shape == (1,)
+    if _columns_clear(track, spots, f, need):
+        assert ok[0]

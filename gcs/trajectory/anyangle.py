@@ -199,3 +199,65 @@ def shortest_paths(vg: VisibilityGraph, nodes) -> tuple[np.ndarray, dict]:
             seq.append(n + s)
             paths[(s, t)] = allpts[seq[::-1]]
     return out, paths
+
+
+def _field(vg: VisibilityGraph, targets: np.ndarray) -> tuple[np.ndarray, list]:
+    """Dijkstra from each target over the corners and the targets (memoised on ``vg`` per target set):
+    (distances (K, V + K), predecessors as lists)."""
+    key = ("field", targets.tobytes())
+    if key not in vg.memo:
+        m, n = len(targets), len(vg.points)
+        links = [_links(vg, q) for q in targets]
+        ni = np.concatenate([np.full(len(v), k) for k, (v, _) in enumerate(links)]).astype(int)
+        vi = np.concatenate([v for v, _ in links]).astype(int)
+        w_nv = np.concatenate([w for _, w in links]).astype(float)
+        a, b = np.triu_indices(m, 1)
+        direct = _sees(vg, targets[a], targets[b])
+        a, b = a[direct], b[direct]
+        if "coo" not in vg.memo:
+            vg.memo["coo"] = vg.graph.tocoo()
+        g = vg.memo["coo"]
+        w_nn = np.hypot(*(targets[a] - targets[b]).T)
+        full = csr_matrix((np.r_[g.data, w_nv, w_nv, w_nn, w_nn],
+                           (np.r_[g.row, n + ni, vi, n + a, n + b], np.r_[g.col, vi, n + ni, n + b, n + a])),
+                          shape=(n + m, n + m))
+        dist, pred = dijkstra(full, directed=False, indices=np.arange(n, n + m), return_predecessors=True)
+        vg.memo[key] = dist, pred.tolist()
+    return vg.memo[key]
+
+
+def paths_from(vg: VisibilityGraph, p, targets) -> tuple[np.ndarray, list]:
+    """Exact shortest planar paths from point ``p`` to each of ``targets`` ((K, 2) points) around the
+    zones: (distances (K,), [(L, 2) polyline from p to target k]).  The targets' shortest-path fields
+    over the corners are computed once (:func:`_field`); from ``p`` a path is its straight sight line
+    to the target or its link to a corner and that corner's shortest path on to the target.
+    Raises UnreachableError as :func:`shortest_paths` does (``p`` is point 0, target k point k + 1)."""
+    p = np.asarray(p, dtype=float).reshape(2)
+    targets = np.ascontiguousarray(np.asarray(targets, dtype=float).reshape(-1, 2))
+    for k, q in enumerate(np.vstack([p[None], targets])):
+        if _inside(vg, q):
+            raise UnreachableError(f"exact route: point {k} ({q[0]:.1f}, {q[1]:.1f}) m lies inside a clearance zone")
+    dist, pred = _field(vg, targets)
+    n, m = len(vg.points), len(targets)
+    vi, w = _links(vg, p)
+    via = w[:, None] + dist[:, vi].T if len(vi) else np.full((0, m), np.inf)      # (link, target)
+    best = np.argmin(via, axis=0) if len(vi) else np.zeros(m, dtype=int)
+    d_via = via[best, np.arange(m)] if len(vi) else np.full(m, np.inf)
+    sees = _sees(vg, np.broadcast_to(p, (m, 2)), targets)
+    d_direct = np.where(sees, np.hypot(*(targets - p).T), np.inf)
+    out = np.minimum(d_direct, d_via)
+    if not np.all(np.isfinite(out)):
+        k = int(np.argwhere(~np.isfinite(out))[0][0])
+        raise UnreachableError(f"exact route: point {k + 1} cannot be reached from point 0 around the clearance zones")
+    allpts, paths = np.vstack([vg.points, targets]), []
+    for t in range(m):
+        if d_direct[t] <= d_via[t]:
+            paths.append(np.vstack([p, targets[t]]))
+            continue
+        seq, v = [], int(vi[best[t]])
+        while v != n + t:
+            seq.append(v)
+            v = pred[t][v]
+        seq.append(n + t)
+        paths.append(np.vstack([p[None], allpts[seq]]))
+    return out, paths

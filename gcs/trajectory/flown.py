@@ -28,7 +28,7 @@ import shapely
 
 from ..errors import UnreachableError
 from ..grid import Grid
-from .anyangle import VisibilityGraph, exact_clearance_zones, shortest_paths, visibility_graph
+from .anyangle import VisibilityGraph, exact_clearance_zones, paths_from, shortest_paths, visibility_graph
 from .tour import order_hps
 
 
@@ -50,10 +50,29 @@ def cruise_zones(site, z_low_m: float, grow_m: float, clearance_m: float) -> Vis
     return visibility_graph(exact_clearance_zones(shapes, grow_m + clearance_m))
 
 
+def _tour_paths(vg: VisibilityGraph, nodes: np.ndarray) -> tuple[np.ndarray, dict]:
+    """:func:`shortest_paths` of ``nodes`` (the launch point, then the HPs), with the HP-to-HP part
+    computed once per visibility graph and HP set (the exact tour is tried from many launch spots) and
+    the launch point's paths by one Dijkstra from it; a path back to the launch is its path out, reversed."""
+    key = ("hp-paths", nodes[1:].tobytes())
+    if key not in vg.memo:
+        vg.memo[key] = shortest_paths(vg, nodes[1:])
+    d_hh, p_hh = vg.memo[key]
+    d_out, p_out = paths_from(vg, nodes[0], nodes[1:])
+    m = len(nodes)
+    dist = np.zeros((m, m))
+    dist[1:, 1:], dist[0, 1:], dist[1:, 0] = d_hh, d_out, d_out
+    paths = {(a + 1, b + 1): path for (a, b), path in p_hh.items()}
+    for k, path in enumerate(p_out, start=1):
+        paths[(0, k)], paths[(k, 0)] = path, path[::-1]
+    return dist, paths
+
+
 def flown_tour(vg: VisibilityGraph, launch_m, hps_m, z_m: float) -> FlownTour:
     """The shortest closed tour from ``launch_m`` (east, north) through ``hps_m`` ((N, 2)) around the zones."""
-    nodes = np.vstack([np.asarray(launch_m, dtype=float).reshape(1, 2), np.asarray(hps_m, dtype=float)[:, :2]])
-    dist, paths = shortest_paths(vg, nodes)
+    hps = np.ascontiguousarray(np.asarray(hps_m, dtype=float)[:, :2])
+    nodes = np.vstack([np.asarray(launch_m, dtype=float).reshape(1, 2), hps])
+    dist, paths = _tour_paths(vg, nodes)
     tour = order_hps(dist, closed=True)
     order = [int(v) for v in tour.order]
     pts, hp_vertex = [nodes[:1]], []
@@ -154,6 +173,14 @@ class TourCuts:
         k = min(max(bisect.bisect_right(self.arc, d) - 1, 0), len(s) - 2)
         t = (d - s[k]) / max(s[k + 1] - s[k], 1e-12)
         return xy[k] + t * (xy[k + 1] - xy[k])
+
+    def at_many(self, d) -> np.ndarray:
+        """:meth:`at` for every distance of ``d`` ((K,) m): (K, 2) points."""
+        s, xy = self.s, self.xy
+        d = np.asarray(d, dtype=float)
+        k = np.clip(np.searchsorted(s, d, side="right") - 1, 0, len(s) - 2)
+        t = (d - s[k]) / np.maximum(s[k + 1] - s[k], 1e-12)
+        return xy[k] + t[:, None] * (xy[k + 1] - xy[k])
 
     def cut(self, start_m: float, end_m: float):
         """:func:`cut_tour`: (track, hp_vertex) or None."""
