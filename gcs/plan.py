@@ -296,7 +296,8 @@ def _no_tighter(grid, exact):
     return exact
 
 
-def _same_hps_one_level(dep: Deployment, cfg, world, planning: Grid, home, k0: int, hover, hover_alt) -> Deployment | None:
+def _same_hps_one_level(site: Site, dep: Deployment, cfg, world, planning: Grid, home, k0: int, hover,
+                        hover_alt) -> Deployment | None:
     """``dep`` moved onto the one-level grid when every HP hovers on layer ``k0``, stays reachable there
     and keeps the same service stations (so the same served GUs)."""
     cells = np.asarray(dep.cells)
@@ -350,7 +351,7 @@ def make_plan(site: Site, cfg: PlanConfig, template: MissionTemplate, autopilot:
         if site.terrain is None:
             planning = _planning_grid(site, cfg, formation, limits, single_alt_m=hover_alt)
             home = _home_cell(planning, 0)
-            same = (_same_hps_one_level(first, cfg, world, planning, home, k0, hover, hover_alt)
+            same = (_same_hps_one_level(site, first, cfg, world, planning, home, k0, hover, hover_alt)
                     if first is not None else None)
             dep, split, (spots, sorties) = _deploy_and_fly(site, cfg, template, autopilot, formation, world,
                                                            planning, home, hover, hover_alt, progress, dep=same)

@@ -36,3 +36,24 @@ def test_an_hp_that_no_sortie_within_the_usable_endurance_can_serve_is_refused(t
     err = capsys.readouterr().err
     assert "alone takes" in err and "more than the usable endurance 1.5 min" in err and err.count("\n") == 1
     assert not out.exists()
+
+
+def test_a_plan_whose_stacked_levels_meet_on_a_level_change_is_flown_on_one_level_and_passes_review(
+        tmp_path, monkeypatch):
+    """Scenario 1 with a vee of 3 tails: the head's grid track changes level, which brings two stacked
+    paths together, so the plan falls back to one cruise level and first tries the same HPs there
+    (gcs.plan._same_hps_one_level: that path once died with a NameError, seen by bench/sweep_plans.py)."""
+    import gcs.plan
+    calls = []
+    real = gcs.plan._same_hps_one_level
+    monkeypatch.setattr(gcs.plan, "_same_hps_one_level", lambda *a, **k: calls.append(1) or real(*a, **k))
+    site = tmp_path / "site.geojson"
+    assert main(["scenario", "paper", "--seed", "1", "--users", "40", "--out", str(site), "--quiet"]) == 0
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(["plan", "--quiet", "--area", str(site), "--out", str(tmp_path / "plan"), "--formation", "vee",
+                   "--tails", "3"])
+    assert rc == 0, err.getvalue()
+    assert calls, "the one-level fallback was not taken: pick another scenario for this test"
+    review = review_plan(tmp_path / "plan")
+    assert review.passed, sorted(review.failed)
