@@ -164,30 +164,13 @@ def shortest_paths(vg: VisibilityGraph, nodes) -> tuple[np.ndarray, dict]:
     for k, p in enumerate(nodes):
         if _inside(vg, p):
             raise UnreachableError(f"exact route: point {k} ({p[0]:.1f}, {p[1]:.1f}) m lies inside a clearance zone")
-    # node ↔ corner edges (tangent at the corner), node ↔ node edges
-    links = [_links(vg, p) for p in nodes]
-    ni = np.concatenate([np.full(len(v), k) for k, (v, _) in enumerate(links)]).astype(int)
-    vi = np.concatenate([v for v, _ in links]).astype(int)
-    w_nv = np.concatenate([w for _, w in links]).astype(float)
-    a, b = np.triu_indices(m, 1)
-    direct = _sees(vg, nodes[a], nodes[b])
-    a, b = a[direct], b[direct]
-    size = n + m
-    if "coo" not in vg.memo:
-        vg.memo["coo"] = vg.graph.tocoo()
-    g = vg.memo["coo"]
-    w_nn = np.hypot(*(nodes[a] - nodes[b]).T)
-    rows = np.r_[g.row, n + ni, vi, n + a, n + b]
-    cols = np.r_[g.col, vi, n + ni, n + b, n + a]
-    data = np.r_[g.data, w_nv, w_nv, w_nn, w_nn]
-    full = csr_matrix((data, (rows, cols)), shape=(size, size))
-    dist, pred = dijkstra(full, directed=False, indices=np.arange(n, n + m), return_predecessors=True)
+    dist, back = _field(vg, np.ascontiguousarray(nodes))      # node ↔ corner and node ↔ node edges
     allpts = np.vstack([vg.points, nodes])
-    out = dist[:, n:]
+    out = dist[:, n:].copy()
     if not np.all(np.isfinite(out)):
         a, b = np.argwhere(~np.isfinite(out))[0]
         raise UnreachableError(f"exact route: point {b} cannot be reached from point {a} around the clearance zones")
-    paths, back = {}, pred.tolist()
+    paths = {}
     for s in range(m):
         for t in range(m):
             if s == t:
