@@ -35,7 +35,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .errors import SafetyError
 from .trajectory.tour import order_hps, tour_cost
@@ -74,61 +73,6 @@ class SortieSplit:
         return float(sum(self.times_s))
 
 
-@njit(cache=True)
-def _subset_tours(c):
-    """closed[S] = shortest closed tour from node 0 through the HP set S (bit i = node i+1), Held-Karp."""
-    m = c.shape[0] - 1
-    size = 1 << m
-    g = np.full((size, m), np.inf)
-    closed = np.full(size, np.inf)
-    closed[0] = 0.0
-    for j in range(m):
-        g[1 << j, j] = c[0, j + 1]
-    for s in range(1, size):
-        best = np.inf
-        for j in range(m):
-            if not (s >> j) & 1:
-                continue
-            prev = s ^ (1 << j)
-            if prev:
-                v = np.inf
-                for k in range(m):
-                    if (prev >> k) & 1:
-                        w = g[prev, k] + c[k + 1, j + 1]
-                        if w < v:
-                            v = w
-                g[s, j] = v
-            t = g[s, j] + c[j + 1, 0]
-            if t < best:
-                best = t
-        closed[s] = best
-    return closed
-
-
-@njit(cache=True)
-def _partition(time, feasible):
-    """f[U] = min Σ time over partitions of U into feasible sets; choice[U] = the set holding min(U)."""
-    size = time.shape[0]
-    f = np.full(size, np.inf)
-    choice = np.zeros(size, dtype=np.int64)
-    f[0] = 0.0
-    for u in range(1, size):
-        low = u & -u
-        rest = u ^ low
-        sub = rest
-        while True:
-            s = sub | low
-            if feasible[s]:
-                v = time[s] + f[u ^ s]
-                if v < f[u]:
-                    f[u] = v
-                    choice[u] = s
-            if sub == 0:
-                break
-            sub = (sub - 1) & rest
-    return f, choice
-
-
 def _metric_closure(cost: np.ndarray) -> np.ndarray:
     """Shortest paths over the given legs (Floyd-Warshall): a leg never costs more than a detour through
     another HP, so the triangle inequality holds (estimated leg lengths need not satisfy it)."""
@@ -158,14 +102,15 @@ def _refuse_single(cost: np.ndarray, model: SortieModel, labels) -> None:
 
 
 def _exact(cost: np.ndarray, model: SortieModel) -> list[tuple[int, ...]]:
+    from ._sorties_jit import partition, subset_tours     # numba: only a split into several sorties needs it
     m = cost.shape[0] - 1
-    closed = _subset_tours(np.ascontiguousarray(cost, dtype=np.float64))
+    closed = subset_tours(np.ascontiguousarray(cost, dtype=np.float64))
     pop = np.array([bin(s).count("1") for s in range(1 << m)], dtype=np.float64)
     time = model.overhead_s + closed / model.speed_m_s + model.dwell_s * pop
     time[0] = 0.0
     feasible = time <= model.budget_s
     feasible[0] = False
-    f, choice = _partition(time, feasible)
+    f, choice = partition(time, feasible)
     groups, u = [], (1 << m) - 1
     while u:
         s = int(choice[u])

@@ -13,14 +13,17 @@ environment's, read only in :func:`_env_step`, for the move the agent actually m
   stood on.  Untried moves are modelled as free (optimism under uncertainty).
 * **Prioritised sweeping** (Moore & Atkeson 1993) after every real step: full backups on the
   model, most-changed first, at most ``budget`` per step (0: plain one-step Q-learning).
+
+``_dyna.c`` is the same code in C (:mod:`._native`), what a default plan runs when a C compiler is
+there; these are the fallback.  Keep the two in step: tests/test_native_kernels.py compares them bit
+for bit.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from ._jit import kernel
-
-LINE_SCALE = 1 << 20     # tie key = Manhattan · 2^20 + round(1000 · distance to the start–goal line)
+from .mdp import LINE_SCALE     # tie key = Manhattan · 2^20 + round(1000 · distance to the start–goal line)
 
 
 @kernel

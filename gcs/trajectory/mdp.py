@@ -35,6 +35,9 @@ ACTION_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 N_ACTIONS = 6
 GOAL_REWARD = 100.0
 COLLISION_PENALTY = 100.0
+#: QLUTP*'s tie-break key of a cube = Manhattan steps to the HP · LINE_SCALE + round(1000 · distance to the
+#: start–goal line, in cells), shared by qlearning.tie_keys and the kernels (_dyna.py, _dyna.c)
+LINE_SCALE = 1 << 20
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """QLUTP — tabular Q-learning of one leg, Algorithm 2 of the paper, our QLUTP* and an oracle ablation.
 
 Four methods share one MDP (:mod:`gcs.trajectory.mdp`) and compiled loops
-(:mod:`gcs.trajectory._kernels`, :mod:`gcs.trajectory._dyna`):
+(:mod:`gcs.trajectory._kernels`, :mod:`gcs.trajectory._dyna`; QLUTP*'s in C when a compiler
+is there, :mod:`gcs.trajectory._native`, so that a default plan never imports numba):
 
 ``"qlearning"``     Q₀ = 0, α = γ = 0.6, constant ε-greedy (eq. 22), ties at random.
 ``"qlutp"``         the same with the paper's ε(ep)-greedy, ε(ep) = max(ε_min, ε_start·decay^ep)
@@ -45,9 +46,8 @@ import numpy as np
 from ..config import TrajectoryConfig
 from ..errors import ConfigError, UnreachableError
 from ..grid import Grid
-from . import _dyna as D
-from . import _kernels as K
-from .mdp import N_ACTIONS, cell_of, check_cell, flat_index, rewards, transition_table
+from . import _native
+from .mdp import LINE_SCALE as _LINE_SCALE, N_ACTIONS, cell_of, check_cell, flat_index, rewards, transition_table
 
 METHODS = ("qlearning", "qlutp", "qlutp*", "qlutp-oracle")
 PAPER_FIGURE_METHODS = ("qlearning", "qlutp", "qlutp*")   # what Fig. 4 / 5 compare (the oracle is an ablation)
@@ -128,9 +128,6 @@ def manhattan_steps(shape: tuple[int, int, int], goal_cell) -> np.ndarray:
     return (np.abs(ii - g[0]) + np.abs(jj - g[1]) + np.abs(kk - g[2])).ravel().astype(np.int64)
 
 
-_LINE_SCALE = D.LINE_SCALE    # tie key = Manhattan · 2^20 + 1000 · distance to the start–goal line (cells)
-
-
 def tie_keys(shape: tuple[int, int, int], start_cell, goal_cell) -> np.ndarray:
     """Integer tie-break key per cube (flat order): Manhattan steps to the goal, then nearness to the
     straight line start → goal.  Among equally good moves this keeps the learnt path close to the
@@ -143,6 +140,14 @@ def tie_keys(shape: tuple[int, int, int], start_cell, goal_cell) -> np.ndarray:
     line = np.linalg.norm(c - (a + t[:, None] * ab), axis=1)
     near = np.minimum(np.round(line * 1000.0), _LINE_SCALE - 1).astype(np.int64)
     return manhattan_steps(shape, goal_cell) * _LINE_SCALE + near
+
+
+def _dyna_kernels():
+    """QLUTP*'s kernels: the C ones (:mod:`._native`) when available, else numba's (:mod:`._dyna`)."""
+    kernels = _native.kernels()
+    if kernels is None:
+        from . import _dyna as kernels
+    return kernels
 
 
 def _check_method(method: str) -> None:
@@ -169,9 +174,11 @@ def train_leg(grid: Grid, start_cell, goal_cell, cfg: TrajectoryConfig, method: 
     s0, sg = flat_index(shape, start), flat_index(shape, goal)
     blocked = np.ascontiguousarray(grid.blocked, dtype=np.bool_).ravel()
     if method == "qlutp*":
+        kernels = _dyna_kernels()
         env, dist = None, None
-        optimum = int(D.bfs_steps(blocked, *shape, s0, sg))   # the referee's, never the learner's
+        optimum = int(kernels.bfs_steps(blocked, *shape, s0, sg))   # the referee's, never the learner's
     else:
+        from . import _kernels as K
         env = transition_table(grid.blocked)
         dist = K.bfs_distance(env, sg)
         optimum = int(dist[s0])
@@ -190,7 +197,7 @@ def train_leg(grid: Grid, start_cell, goal_cell, cfg: TrajectoryConfig, method: 
     buf_s = np.empty(max_steps, dtype=np.int32)
     steps = np.zeros(episodes, dtype=np.int64)
     if method == "qlutp*":
-        learner = _Dyna(grid, blocked, s0, sg, cfg, eps, seeds, max_steps, buf_s, steps)
+        learner = _Dyna(kernels, grid, blocked, s0, sg, cfg, eps, seeds, max_steps, buf_s, steps)
     else:
         learner = _Table(grid, env, dist, start, goal, sg, method, cfg, eps, seeds, s0, n_free, max_steps,
                          buf_s, steps)
@@ -222,12 +229,14 @@ _POTENTIALS = {"none": 0, "manhattan": 1, "euclidean": 2}
 
 
 class _Dyna:
-    """QLUTP*: its state (Q, model, queue) and the compiled episode loop and rollout.
+    """QLUTP*: its state (Q, model, queue) and the compiled episode loop and rollout (``kernels``: _dyna or
+    _native, same results).
 
     Q₀ and tie keys are computed in the loop the first time a cube is touched, so the
     learner is given no table built from the grid, and a leg costs what it explores."""
 
-    def __init__(self, grid, blocked, s0, sg, cfg, eps, seeds, max_steps, buf_s, steps):
+    def __init__(self, kernels, grid, blocked, s0, sg, cfg, eps, seeds, max_steps, buf_s, steps):
+        self.kernels = kernels
         n = blocked.shape[0]
         r = rewards(grid.cell_m)
         self.p = (np.int64(sg), *(np.int64(v) for v in grid.shape), np.int64(_POTENTIALS[cfg.star_potential]),
@@ -241,13 +250,13 @@ class _Dyna:
         self.ties = cfg.star_ties == "heuristic"
 
     def run(self, ep0: int, ep1: int) -> int:
-        return D.train_dyna(self.q, self.qinit, self.blocked, self.p, self.s0, float(self.cfg.star_alpha),
+        return self.kernels.train_dyna(self.q, self.qinit, self.blocked, self.p, self.s0, float(self.cfg.star_alpha),
                             self.eps, self.seeds, ep0, ep1, self.max_steps, 1e-9, self.ties,
                             int(self.cfg.star_planning), _THETA, self.known_blocked, self.seen, self.heap,
                             self.hpos, self.hprio, self.hsize, self.buf_s, self.steps)
 
     def rollout(self, cap: int, path_buf: np.ndarray):
-        return D.rollout_dyna(self.q, self.qinit, self.blocked, self.p, self.s0, 1e-9, self.ties, cap, path_buf)
+        return self.kernels.rollout_dyna(self.q, self.qinit, self.blocked, self.p, self.s0, 1e-9, self.ties, cap, path_buf)
 
     def experienced(self) -> np.ndarray:
         """Flat indices of the cubes it stood on or bumped into."""
@@ -259,6 +268,8 @@ class _Table:
 
     def __init__(self, grid, env, dist, start, goal, sg, method, cfg, eps, seeds, s0, n_free, max_steps,
                  buf_s, steps):
+        from . import _kernels as K
+        self.K = K
         oracle = method == "qlutp-oracle"
         self.alpha, self.gamma = (cfg.star_alpha, cfg.star_gamma) if oracle else (cfg.alpha, cfg.gamma)
         self.phi = (potential(np.where(dist >= 0, dist, n_free), self.gamma, grid.cell_m) if oracle
@@ -275,13 +286,13 @@ class _Table:
 
     def run(self, ep0: int, ep1: int) -> int:
         r = self.r
-        return K.train_episodes(self.q, self.env, self.phi, self.tie_h, self.s0, self.sg, r.step, r.goal,
+        return self.K.train_episodes(self.q, self.env, self.phi, self.tie_h, self.s0, self.sg, r.step, r.goal,
                                 r.collision, self.alpha, self.gamma, self.eps, self.seeds, ep0, ep1, self.max_steps,
                                 self.tol, self.tie_mode, self.oracle, 1 if self.oracle else 0, self.buf_s,
                                 self.buf_a, self.steps)
 
     def rollout(self, cap: int, path_buf: np.ndarray):
-        return K.greedy_rollout(self.q, self.env, self.env, self.tie_h, self.s0, self.sg, self.tol, self.tie_mode,
+        return self.K.greedy_rollout(self.q, self.env, self.env, self.tie_h, self.s0, self.sg, self.tol, self.tie_mode,
                                 cap, path_buf)
 
     def experienced(self) -> None:

@@ -1,0 +1,270 @@
+"""QLUTP*'s kernels in C (``_dyna.c``), loaded with ctypes: the numba kernels of :mod:`._dyna` without numba.
+
+Importing numba and loading its cached machine code costs a fresh ``gcs plan`` about
+0.25 s, for some 0.03 s of learning on the paper example.  ``_dyna.c`` is a line-by-line
+port of those kernels with bit-identical results (same operation order, no fast-math, no
+FMA contraction, numba's Mersenne Twister).  It is compiled on first use with the system
+C compiler (``$CC``, else ``cc``) into a cache directory — ``$GCS_CACHE_DIR``, else
+``$XDG_CACHE_HOME/gcs`` or ``~/.cache/gcs``, else a private temporary directory — under
+a name hashed from the source, the flags and the platform, and loaded from there after.
+
+:func:`kernels` returns this module's wrappers (``train_dyna``, ``rollout_dyna``,
+``bfs_steps``, same arguments and results as numba's), or None when there is no compiler,
+the build or the load fails (the reason is logged at debug level): the caller then uses
+numba.  The environment variable ``GCS_KERNELS`` chooses:
+
+* ``GCS_KERNELS=numba``: always numba's kernels;
+* ``GCS_KERNELS=native``: always these; a ConfigError if they cannot be built or loaded;
+* unset, empty or ``auto``: these when they build, else numba's.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import sys
+
+import numpy as np
+
+from ..errors import ConfigError
+from .mdp import LINE_SCALE
+
+SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_dyna.c")
+FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off")
+_ABI = 1                               # ABI_VERSION of _dyna.c
+_lib: ctypes.CDLL | None = None
+_tried = False
+_why = ""                              # why the library is not available, for the forced mode's error
+
+_P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
+_SIGNATURES = {
+    "gcs_train_dyna": [_P, _I, _P, _P, _I, _I, _I, _I, _I, _D, _D, _D, _D, _I, _D, _P, _P, _I, _I, _I, _D, _I,
+                       _I, _D, _P, _P, _P, _P, _P, _P, _P, _P],
+    "gcs_rollout_dyna": [_P, _I, _P, _P, _I, _I, _I, _I, _I, _I, _D, _D, _D, _D, _I, _D, _I, _I, _P],
+    "gcs_bfs_steps": [_P, _I, _I, _I, _I, _I, _I],
+    "gcs_dyna_abi": [],
+    "gcs_dyna_line_scale": [],
+}
+
+
+def _debug(msg: str) -> None:
+    global _why
+    _why = msg
+    import logging
+    logging.getLogger(__name__).debug("native kernels unavailable, numba's are used: %s", msg)
+
+
+def cache_dirs() -> list[str]:
+    """Where the compiled library may live, in order of preference."""
+    if os.environ.get("GCS_CACHE_DIR"):
+        first = os.environ["GCS_CACHE_DIR"]
+    else:
+        first = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+                             "gcs")
+    import tempfile
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    return [first, os.path.join(tempfile.gettempdir(), f"gcs-{uid}")]
+
+
+def _compiler() -> list[str] | None:
+    """``$CC`` (split as a shell would), else ``cc``, if found; None if not."""
+    import shutil
+    cc = ["cc"]
+    if os.environ.get("CC"):
+        import shlex
+        cc = shlex.split(os.environ["CC"])
+    return cc if cc and shutil.which(cc[0]) else None
+
+
+def library_name(cc: list[str]) -> str:
+    """File name of the library built from the current source with ``cc`` on this platform."""
+    import hashlib
+    import platform
+    h = hashlib.sha256()
+    with open(SOURCE, "rb") as f:
+        h.update(f.read())
+    h.update(repr((cc, FLAGS, sys.platform, platform.machine(), ctypes.sizeof(ctypes.c_void_p))).encode())
+    return f"_dyna-{h.hexdigest()[:20]}.so"
+
+
+def _usable_dir(d: str) -> bool:
+    """d exists (made if not), is ours and writable, and, for the shared temporary one, private."""
+    try:
+        os.makedirs(d, mode=0o700, exist_ok=True)
+        st = os.stat(d)
+    except OSError:
+        return False
+    if hasattr(os, "getuid") and st.st_uid != os.getuid():
+        return False
+    return os.access(d, os.W_OK | os.X_OK)
+
+
+def _compile(cc: list[str], path: str) -> bool:
+    """Build the library at ``path``: into a temporary file next to it, then an atomic rename."""
+    import subprocess
+    import tempfile
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".build-", suffix=".so")
+    os.close(fd)
+    try:
+        p = subprocess.run([*cc, *FLAGS, "-o", tmp, SOURCE, "-lm"], stdin=subprocess.DEVNULL,
+                           capture_output=True, text=True, timeout=120)
+        if p.returncode != 0:
+            _debug(f"{' '.join(cc)} failed (exit {p.returncode}): {p.stderr.strip()[-500:]}")
+            return False
+        os.replace(tmp, path)
+        return True
+    except (OSError, subprocess.SubprocessError) as e:
+        _debug(f"{' '.join(cc)}: {e}")
+        return False
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _load(path: str) -> ctypes.CDLL | None:
+    """The library at path with its functions typed, or None if it is not a valid build of ours."""
+    try:
+        lib = ctypes.CDLL(path)
+        for name, args in _SIGNATURES.items():
+            fn = getattr(lib, name)
+            fn.argtypes, fn.restype = args, _I
+        if lib.gcs_dyna_abi() != _ABI or lib.gcs_dyna_line_scale() != LINE_SCALE:
+            raise OSError("ABI or LINE_SCALE mismatch")
+        return lib
+    except (OSError, AttributeError) as e:
+        _debug(f"cannot load {path}: {e}")
+        return None
+
+
+def _build_and_load() -> ctypes.CDLL | None:
+    cc = _compiler()
+    if cc is None:
+        _debug(f"no C compiler ({os.environ.get('CC') or 'cc'} not found)")
+        return None
+    try:
+        name = library_name(cc)
+    except OSError as e:
+        _debug(f"cannot read {SOURCE}: {e}")
+        return None
+    for d in cache_dirs():
+        if not _usable_dir(d):
+            _debug(f"cache directory {d} is not usable")
+            continue
+        path = os.path.join(d, name)
+        if os.path.exists(path):
+            lib = _load(path)
+            if lib is not None:
+                return lib
+            try:                                  # a corrupt or foreign file: rebuild it
+                os.unlink(path)
+            except OSError:
+                continue
+        try:
+            built = _compile(cc, path)
+        except OSError as e:                      # the directory refused the temporary file
+            _debug(f"cannot write in {d}: {e}")
+            continue
+        if not built:
+            return None                           # the compiler fails: it would in any directory
+        lib = _load(path)
+        if lib is not None:
+            return lib
+    return None
+
+
+def library() -> ctypes.CDLL | None:
+    """The compiled ``_dyna.c`` (built on first use), None if unavailable; tried once per process."""
+    global _lib, _tried
+    if not _tried:
+        _tried = True
+        _lib = _build_and_load()
+    return _lib
+
+
+def kernels():
+    """This module if the native kernels are to be used (``GCS_KERNELS``, module doc), else None."""
+    mode = os.environ.get("GCS_KERNELS", "").strip().lower()
+    if mode == "numba":
+        return None
+    if mode not in ("", "auto", "native"):
+        raise ConfigError(f"GCS_KERNELS={mode!r}: expected 'native', 'numba' or 'auto' (or unset)")
+    if library() is not None:
+        return sys.modules[__name__]
+    if mode == "native":
+        raise ConfigError(f"GCS_KERNELS=native but the C kernels cannot be built or loaded ({_why}); "
+                          "install a C compiler (or set CC) or unset GCS_KERNELS to use numba's")
+    return None
+
+
+# ---- the kernels, with _dyna's signatures ----
+
+_F8, _B1, _I8, _I4 = np.dtype(np.float64), np.dtype(np.bool_), np.dtype(np.int64), np.dtype(np.int32)
+
+
+def _ptr(a, dtype, n: int, write: bool = True) -> int:
+    """Address of the C-contiguous ``dtype`` array a of at least n items (writeable if ``write``)."""
+    if (type(a) is not np.ndarray or a.dtype != dtype or not a.flags.c_contiguous or a.size < n
+            or (write and not a.flags.writeable)):
+        raise TypeError(f"native kernel: expected a C-contiguous{' writeable' if write else ''} {dtype} array "
+                        f"of at least {n} items, got {type(a).__name__} "
+                        f"{getattr(a, 'dtype', '')}{getattr(a, 'shape', '')}")
+    return a.ctypes.data
+
+
+def _grid(q, blocked, p) -> tuple[int, int, int, int, int, int, int]:
+    goal, nx, ny, nz = int(p[0]), int(p[1]), int(p[2]), int(p[3])
+    n = blocked.shape[0]
+    if nx * ny * nz != n or q.ndim != 2 or q.shape[0] < n or not 0 <= goal < n:
+        raise ValueError(f"native kernel: inconsistent grid {nx}x{ny}x{nz}, {n} cubes, Q {q.shape}, goal {goal}")
+    return goal, nx, ny, nz, int(p[4]), n, q.shape[1]
+
+
+def _state(s, n: int) -> int:
+    s = int(s)
+    if not 0 <= s < n:
+        raise ValueError(f"native kernel: state {s} outside the grid's {n} cubes")
+    return s
+
+
+def train_dyna(q, qinit, blocked, p, start, alpha, eps, seeds, ep0, ep1, max_steps, tol, heuristic_ties,
+               budget, theta, known_blocked, seen, heap, hpos, hprio, hsize, buf_s, steps_out):
+    """:func:`._dyna.train_dyna` in C."""
+    goal, nx, ny, nz, pot, n, na = _grid(q, blocked, p)
+    ep0, ep1, max_steps = int(ep0), int(ep1), int(max_steps)
+    if not 0 <= ep0 <= ep1 or max_steps < 0:
+        raise ValueError(f"native kernel: episodes {ep0}..{ep1}, max_steps {max_steps}")
+    updates = _lib.gcs_train_dyna(
+        _ptr(q, _F8, n * na), na, _ptr(qinit, _B1, n), _ptr(blocked, _B1, n, False), goal, nx, ny, nz, pot,
+        float(p[5]), float(p[6]), float(p[7]), float(p[8]), _state(start, n), float(alpha),
+        _ptr(eps, _F8, ep1, False), _ptr(seeds, _I8, ep1, False), ep0, ep1, max_steps, float(tol),
+        1 if heuristic_ties else 0, int(budget), float(theta), _ptr(known_blocked, _B1, n), _ptr(seen, _B1, n),
+        _ptr(heap, _I8, n), _ptr(hpos, _I8, n), _ptr(hprio, _F8, n), _ptr(hsize, _I8, 1),
+        _ptr(buf_s, _I4, max_steps), _ptr(steps_out, _I8, ep1))
+    if updates < 0:
+        raise MemoryError("native train_dyna: out of memory")
+    return updates
+
+
+def rollout_dyna(q, qinit, blocked, p, start, tol, heuristic_ties, cap, path_out):
+    """:func:`._dyna.rollout_dyna` in C: (n_states_written, reached, collided)."""
+    goal, nx, ny, nz, pot, n, na = _grid(q, blocked, p)
+    cap = int(cap)
+    r = _lib.gcs_rollout_dyna(
+        _ptr(q, _F8, n * na), na, _ptr(qinit, _B1, n), _ptr(blocked, _B1, n, False), n, goal, nx, ny, nz, pot,
+        float(p[5]), float(p[6]), float(p[7]), float(p[8]), _state(start, n), float(tol),
+        1 if heuristic_ties else 0, cap, _ptr(path_out, _I8, max(cap, 0) + 1))
+    if r < 0:
+        raise MemoryError("native rollout_dyna: out of memory")
+    return r >> 2, bool(r & 2), bool(r & 1)
+
+
+def bfs_steps(blocked, nx, ny, nz, source, target):
+    """:func:`._dyna.bfs_steps` in C."""
+    n = blocked.shape[0]
+    nx, ny, nz = int(nx), int(ny), int(nz)
+    if nx * ny * nz != n:
+        raise ValueError(f"native kernel: grid {nx}x{ny}x{nz} is not {n} cubes")
+    d = _lib.gcs_bfs_steps(_ptr(blocked, _B1, n, False), n, nx, ny, nz, _state(source, n), _state(target, n))
+    if d < -1:
+        raise MemoryError("native bfs_steps: out of memory")
+    return d
