@@ -7,14 +7,15 @@ Prints, best and median of ``--repeat`` fresh ``python -m gcs`` processes (wall 
 * ``python -c pass``: the interpreter alone, the floor under every figure;
 * ``gcs --version`` and ``gcs --help``: no pipeline module is imported (target <= 0.3 s);
 * ``gcs plan`` on ``examples/paper_site.geojson`` with the defaults, after one warm-up run so that
-  numba's on-disk cache of the compiled kernels is warm (target <= 0.6 s);
+  QLUTP*'s C kernels are built and cached (``gcs/trajectory/_native.py``; numba's on-disk cache
+  instead when they cannot be built) (target <= 0.6 s);
 
 then what it is made of, each in fresh processes too:
 
-* ``floor: numpy scipy.sparse numba shapely pyproj pymavlink``: importing just the third-party
-  packages a plan cannot do without (numpy; scipy.sparse for dijkstra; numba for QLUTP*'s kernels;
-  shapely and pyproj for the geometry; pymavlink's enums for the mission items), the floor under
-  any ``gcs plan`` built on them;
+* ``floor: numpy scipy.sparse shapely pyproj pymavlink``: importing just the third-party
+  packages a plan cannot do without (numpy; scipy.sparse for dijkstra; shapely and pyproj for the
+  geometry; pymavlink's enums for the mission items), the floor under any ``gcs plan`` built on
+  them (QLUTP*'s kernels are C, loaded with ctypes: a default plan imports no numba);
 * ``all of a plan's imports``: every module ``gcs plan`` imports, before it plans anything;
 
 and the top-level packages by import time (``python -X importtime``) and the machine's load
@@ -46,7 +47,7 @@ PAPER = ROOT / "examples" / "paper_site.geojson"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 ENV.pop("PYTHONDONTWRITEBYTECODE", None)        # a warm bytecode cache, as an installed gcs has
 #: the third-party imports no gcs plan can do without (see the module doc)
-FLOOR = ("import numpy, scipy.sparse, numba, shapely, pyproj; "
+FLOOR = ("import numpy, scipy.sparse, shapely, pyproj; "
          "from pymavlink.dialects.v20 import ardupilotmega")
 #: every module a default gcs plan imports before it plans (gcs.commands.plan imports the rest lazily)
 PLAN_IMPORTS = ("import gcs.cli, gcs.commands.plan, gcs.plan, gcs.site, gcs.writer, gcs.output, "
@@ -90,11 +91,11 @@ def main() -> None:
         out = Path(tmp) / "plan"
         gcs = [sys.executable, "-m", "gcs"]
         plan = [*gcs, "plan", "--area", str(PAPER), "--out", str(out), "--quiet"]
-        wall(plan)                                          # warm numba's cache (and the OS file cache)
+        wall(plan)                                          # build the C kernels (and warm the OS file cache)
         cases = [("python -c pass", [sys.executable, "-c", "pass"], None),
                  ("gcs --version", [*gcs, "--version"], None),
                  ("gcs --help", [*gcs, "--help"], 0.3),
-                 ("floor: numpy scipy.sparse numba shapely pyproj pymavlink", [sys.executable, "-c", FLOOR], None),
+                 ("floor: numpy scipy.sparse shapely pyproj pymavlink", [sys.executable, "-c", FLOOR], None),
                  ("all of a plan's imports", [sys.executable, "-c", PLAN_IMPORTS], None),
                  ("gcs plan, paper example, warm JIT cache", plan, 0.6)]
         print(f"{'what':<58} {'best':>7} {'median':>7}  target")
