@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from pyproj import CRS, Transformer
+from pyproj import Transformer
 from shapely.geometry.base import BaseGeometry
 
 #: radius (m) within which the frame is promised to round-trip to < 1 mm (tests/test_geo.py)
@@ -29,6 +29,23 @@ def wrap_lon(lon):
     lon = np.asarray(lon, dtype=float)
     out = np.where((lon < -180.0) | (lon > 180.0), (lon + 180.0) % 360.0 - 180.0, lon)
     return out if out.ndim else float(out)
+
+
+def aeqd_proj4(lat0: float, lon0: float) -> str:
+    """The frame's CRS as a PROJ string: azimuthal equidistant on WGS 84 centred on (lat0, lon0)."""
+    return f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs"
+
+
+def frame_pipelines(lat0: float, lon0: float) -> tuple[str, str]:
+    """(forward, inverse) PROJ pipelines between EPSG:4326 (lon, lat order) and the frame.
+
+    They are the operations ``Transformer.from_crs("EPSG:4326", aeqd_proj4(...), always_xy=True)``
+    and its reverse resolve to (no datum shift: both are WGS 84), written out so that building a
+    frame needs no search of PROJ's database (0.01 s each); ``tests/test_geo.py`` checks that both
+    give bit-identical coordinates."""
+    aeqd = f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 +ellps=WGS84"
+    return (f"+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad +step {aeqd}",
+            f"+proj=pipeline +step +inv {aeqd} +step +proj=unitconvert +xy_in=rad +xy_out=deg")
 
 
 @dataclass(frozen=True)
@@ -46,10 +63,9 @@ class LocalFrame:
             raise ValueError(f"LocalFrame centre lat={lat0!r}, lon={lon0!r} is not a valid WGS 84 position")
         object.__setattr__(self, "lat0", lat0)
         object.__setattr__(self, "lon0", lon0)
-        crs = CRS.from_proj4(f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} "
-                             "+x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs")
-        object.__setattr__(self, "_fwd", Transformer.from_crs("EPSG:4326", crs, always_xy=True))
-        object.__setattr__(self, "_inv", Transformer.from_crs(crs, "EPSG:4326", always_xy=True))
+        fwd, inv = frame_pipelines(lat0, lon0)
+        object.__setattr__(self, "_fwd", Transformer.from_pipeline(fwd))
+        object.__setattr__(self, "_inv", Transformer.from_pipeline(inv))
 
     def to_local(self, lon, lat):
         """(lon, lat) degrees → (east, north) metres; arrays or scalars."""

@@ -125,3 +125,27 @@ def test_uniform_points_are_uniform():
     pts = uniform_points(region, 40_000, np.random.default_rng(3))
     counts, _, _ = np.histogram2d(pts[:, 0], pts[:, 1], bins=4, range=[[0, 1000], [0, 1000]])
     assert np.abs(counts / counts.mean() - 1).max() < 0.08
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(-89.9, 89.9), lon0s, offsets)
+def test_written_out_pipelines_are_the_operations_the_crs_search_finds(lat0, lon0, offs):
+    """Same steps as from_crs resolves to; PROJ rounds the centre there (to ~1e-10°), so within 0.1 mm / 1e-9°."""
+    from pyproj import CRS, Transformer
+
+    from gcs.geo import aeqd_proj4, frame_pipelines
+    crs = CRS.from_proj4(aeqd_proj4(lat0, lon0))
+    fwd = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+    inv = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    steps = [Transformer.from_pipeline(p).definition for p in frame_pipelines(lat0, lon0)]
+    strip = lambda d: [w.split("=")[0] for w in d.split()]          # noqa: E731 - parameter names, in order
+    assert strip(steps[0]) == strip(fwd.definition) and strip(steps[1]) == strip(inv.definition)
+    frame = LocalFrame(lat0, lon0)
+    lon, lat, _ = around(lat0, lon0, offs)
+    e, n = frame.to_local(lon, lat)
+    e2, n2 = fwd.transform(lon, lat)
+    assert np.allclose(e, e2, rtol=0, atol=1e-4) and np.allclose(n, n2, rtol=0, atol=1e-4)
+    lon3, lat3 = frame.to_geodetic(e, n)
+    lon4, lat4 = inv.transform(e, n)
+    dlon = (lon3 - lon4 + 180.0) % 360.0 - 180.0
+    assert np.allclose(lat3, lat4, rtol=0, atol=1e-9) and np.allclose(dlon, 0.0, rtol=0, atol=1e-9)
