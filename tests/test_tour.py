@@ -107,3 +107,19 @@ def test_tour_over_grid_path_costs_visits_the_corridor_in_order():
     assert order_hps(c).cost == 16.0                               # out to x = 8 and back
     t = order_hps(c, closed=False)
     assert t.order.tolist() == [0, 2, 4, 1, 3] and t.cost == 8.0
+
+
+@pytest.mark.parametrize("m", range(2, 9))
+def test_the_plain_python_dp_answers_as_the_vectorised_one_even_on_ties(m):
+    from gcs.trajectory.tour import _held_karp_layers, _held_karp_small
+    rng = np.random.default_rng(m)
+    for trial in range(120):
+        if trial % 3 == 0:
+            c = rng.uniform(1, 100, (m + 1, m + 1))
+        elif trial % 3 == 1:                                    # few distinct costs: ties everywhere
+            c = rng.integers(1, 4, (m + 1, m + 1)).astype(float)
+        else:                                                   # points on a small lattice, Manhattan
+            p = rng.integers(0, 3, (m + 1, 2)).astype(float)
+            c = np.abs(p[:, None] - p[None]).sum(-1)
+        np.fill_diagonal(c, 0.0)
+        assert _held_karp_small(c, m) == _held_karp_layers(c, m)

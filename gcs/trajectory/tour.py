@@ -34,6 +34,7 @@ __all__ = ["Tour", "EXACT_MAX_HPS", "tour_cost", "held_karp", "heuristic_tour", 
 EXACT_MAX_HPS = 15
 #: hard limit of :func:`held_karp` (memory grows as 2^m·m)
 HELD_KARP_MAX_HPS = 18
+_SMALL_DP_HPS = 6          # up to this many HPs the DP runs in plain Python (faster than its numpy layers)
 #: nearest-neighbour starts tried by the heuristic
 HEURISTIC_STARTS = 8
 
@@ -112,6 +113,53 @@ def held_karp(cost, *, closed: bool = True) -> Tour:
         raise PlanningError(f"tour: exact Held-Karp for {m} HPs would need ~{(1 << m) * m * 8 * 4 / 2**30:.1f} "
                             f"GB; at most {HELD_KARP_MAX_HPS} HPs are solved exactly — use the heuristic "
                             "(order_hps with a smaller exact_max_hps)")
+    if m <= _SMALL_DP_HPS:
+        rev = _held_karp_small(c, m)
+    else:
+        rev = _held_karp_layers(c, m)
+    order = _canonical(c0, np.array([0] + rev[::-1], dtype=np.int64), closed)
+    return Tour(order, tour_cost(c0, order, closed=closed), closed, "held-karp")
+
+
+def _held_karp_small(c: np.ndarray, m: int) -> list[int]:
+    """:func:`_held_karp_layers` in plain Python floats, faster for a few HPs (the exact tour is
+    solved from dozens of launch spots): the same sums and the same first-lowest choices, so the same
+    answer bit for bit (``tests/test_tour.py``).  Returns the HPs in reverse visiting order."""
+    cl = c.tolist()
+    inf = float("inf")
+    size = 1 << m
+    dp = [[inf] * m for _ in range(size)]
+    parent = [[-1] * m for _ in range(size)]
+    for j in range(m):
+        dp[1 << j][j] = cl[0][j + 1]
+    ks = range(m)
+    for mask in sorted(range(1, size), key=int.bit_count):
+        if mask & (mask - 1) == 0:
+            continue
+        row, prow = dp[mask], parent[mask]
+        for j in ks:
+            if not mask >> j & 1:
+                continue
+            prev = dp[mask ^ (1 << j)]
+            best, kb = inf, 0
+            first = True
+            for k in ks:
+                v = prev[k] + cl[k + 1][j + 1]
+                if first or v < best:
+                    best, kb, first = v, k, False
+            row[j], prow[j] = best, kb
+    full = size - 1
+    last = [dp[full][j] + cl[j + 1][0] for j in ks]
+    j = min(ks, key=last.__getitem__)
+    rev, mask = [], full
+    while j >= 0:
+        rev.append(j + 1)
+        j, mask = parent[mask][j], mask ^ (1 << j)
+    return rev
+
+
+def _held_karp_layers(c: np.ndarray, m: int) -> list[int]:
+    """Held-Karp with each layer of sets (one size) vectorised; HPs in reverse visiting order."""
     size = 1 << m
     masks = np.arange(size, dtype=np.int64)
     bit = np.int64(1) << np.arange(m, dtype=np.int64)
@@ -136,8 +184,7 @@ def held_karp(cost, *, closed: bool = True) -> Tour:
     while j >= 0:
         rev.append(j + 1)
         j, mask = int(parent[mask, j]), mask ^ (1 << j)
-    order = _canonical(c0, np.array([0] + rev[::-1], dtype=np.int64), closed)
-    return Tour(order, tour_cost(c0, order, closed=closed), closed, "held-karp")
+    return rev
 
 
 def _nearest_neighbour(c: np.ndarray, start: int = 0) -> np.ndarray:
