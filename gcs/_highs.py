@@ -16,8 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
+from . import sparse
 from ._scipy_parts import highs_core
 
 #: what this module uses of the extension; if one is missing, scipy.optimize.milp is used instead
@@ -61,6 +61,21 @@ def _result(h, model_status, detail: str, x=None, dual=None) -> MilpResult:
     return MilpResult(code, x, f"{text}(HiGHS Status {int(model_status)}: {detail})", dual)
 
 
+def constraint_arrays(constraints):
+    """The constraints stacked as ``milp`` gives them to HiGHS: (CSC start, index, value, row lower, row upper).
+
+    Each ``A`` is a :class:`gcs.sparse.CSR`, a SciPy sparse matrix or a dense 2-D array; the
+    arrays are those of ``sp.vstack([sp.csc_array(A), …], format="csc")`` (``tests/test_sparse.py``)."""
+    blocks = [sparse.as_csr(a) for a, _, _ in constraints]
+    a = blocks[0] if len(blocks) == 1 else sparse.vstack(blocks)
+    start, index, value = a.csc_arrays()
+    row_lo = np.concatenate([np.broadcast_to(np.atleast_1d(lo).astype(np.float64), (blk.shape[0],))
+                             for blk, (_, lo, _) in zip(blocks, constraints)])
+    row_hi = np.concatenate([np.broadcast_to(np.atleast_1d(hi).astype(np.float64), (blk.shape[0],))
+                             for blk, (_, _, hi) in zip(blocks, constraints)])
+    return start, index, value.astype(np.float64), row_lo, row_hi
+
+
 def milp(c, constraints, integrality, lb: float, ub: float, time_limit_s: float) -> MilpResult:
     """min c·x s.t. lo ≤ A x ≤ hi for each ``(A, lo, hi)`` in ``constraints``, lb ≤ x ≤ ub, HiGHS presolve on.
 
@@ -73,19 +88,14 @@ def milp(c, constraints, integrality, lb: float, ub: float, time_limit_s: float)
     integ = np.broadcast_to(integrality, c.shape).astype(np.uint8)
     col_lo = np.broadcast_to(lb, c.shape).astype(np.float64)
     col_hi = np.broadcast_to(ub, c.shape).astype(np.float64)
-    blocks = [sp.csc_array(a) for a, _, _ in constraints]        # as milp builds it
-    a = blocks[0] if len(blocks) == 1 else sp.vstack(blocks, format="csc")
-    row_lo = np.concatenate([np.broadcast_to(np.atleast_1d(lo).astype(np.float64), (blk.shape[0],))
-                             for blk, (_, lo, _) in zip(blocks, constraints)])
-    row_hi = np.concatenate([np.broadcast_to(np.atleast_1d(hi).astype(np.float64), (blk.shape[0],))
-                             for blk, (_, _, hi) in zip(blocks, constraints)])
+    start, index, value, row_lo, row_hi = constraint_arrays(constraints)
     lp = h.HighsLp()
     lp.num_col_ = lp.a_matrix_.num_col_ = c.size
     lp.num_row_ = lp.a_matrix_.num_row_ = row_hi.size
     lp.a_matrix_.format_ = h.MatrixFormat.kColwise
     lp.col_cost_, lp.col_lower_, lp.col_upper_ = c, col_lo, col_hi
     lp.row_lower_, lp.row_upper_ = row_lo, row_hi
-    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = a.indptr, a.indices, a.data.astype(np.float64)
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = start, index, value
     lp.integrality_ = [h.HighsVarType(i) for i in integ]
     highs = h._Highs()
     opts = h.HighsOptions()
@@ -114,7 +124,8 @@ def milp(c, constraints, integrality, lb: float, ub: float, time_limit_s: float)
 def _scipy_milp(c, constraints, integrality, lb, ub, time_limit_s) -> MilpResult:
     from scipy.optimize import Bounds, LinearConstraint
     from scipy.optimize import milp as scipy_milp
-    res = scipy_milp(c, constraints=[LinearConstraint(a, lo, hi) for a, lo, hi in constraints],
+    res = scipy_milp(c, constraints=[LinearConstraint(a.to_scipy() if isinstance(a, sparse.CSR) else a, lo, hi)
+                                     for a, lo, hi in constraints],
                      integrality=integrality, bounds=Bounds(lb, ub),
                      options={"time_limit": float(time_limit_s), "presolve": True})
     return MilpResult(int(res.status), res.x, str(res.message), getattr(res, "mip_dual_bound", None))

@@ -45,7 +45,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from . import deploy_methods as dm
 from . import hp_search as hs
@@ -54,6 +53,7 @@ from .deploy_grid import centres, grid_columns, kmeans_centroids, place_on_grid
 from .errors import ConfigError, CoverageError, PlanningError, SiteError, UnreachableError
 from .footprint import DiscCoverage, FlownCoverage, hover_reach_m
 from .grid import Grid
+from .sparse import CSR
 
 TOL_M = dm.TOL_M
 #: above this many candidate × GU pairs the coverage matrix is built sparse (gcs.hp_search)
@@ -202,8 +202,8 @@ def _problem(users, model, where: _Where, exact: bool, progress=None):
         if len(pos) * len(users) > DENSE_PAIRS:
             a = hs.coverage_matrix(users, pos, model.covers, _reach_m(model), cells, progress=progress)
             keep = hs.distinct_rows(a, prefer, users, pos)
-            sets = a[keep]
-            coverable = int((np.diff(sets.tocsc().indptr) > 0).sum())
+            sets = a.rows(keep)
+            coverable = int(np.count_nonzero(np.bincount(sets.indices, minlength=sets.shape[1])))
             return dm.CoverProblem(pos[keep, :2], sets, keep.astype(np.int64), coverable), pos, cells
     inside = model.covers(users, pos, cells)
     problem = dm.build_problem(users, pos[:, :2], None, prefer=prefer, drop_dominated=exact, inside=inside)
@@ -252,7 +252,7 @@ def _search_cover(users, model, n_fixed, cfg: DeployConfig, where: _Where, need:
     problem, pos, cells = _problem(users, model, where, exact=(cfg.method == "exact"), progress=progress)
     note = (f"; only {problem.coverable} of {m} GUs can be served from a free cube"
             if where.grid is not None and problem.coverable < m else "")
-    sparse = sp.issparse(problem.sets)
+    sparse = isinstance(problem.sets, CSR)
     best, report = None, None
     if n_fixed is not None:
         if cfg.method == "greedy" or sparse:

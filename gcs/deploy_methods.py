@@ -28,8 +28,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
+from . import sparse
 from ._highs import milp
 from .errors import PlanningError
 
@@ -49,7 +49,7 @@ class CoverProblem:
     """Candidate HP positions and the GUs each covers (distinct, non-empty GU sets)."""
 
     xy: np.ndarray        # (C, 2) representative position of each candidate (m)
-    sets: np.ndarray      # (C, M) bool: candidate c covers GU m
+    sets: np.ndarray      # (C, M) bool: candidate c covers GU m (a gcs.sparse.CSR on gcs.deploy's sparse path)
     source: np.ndarray    # (C,) index of the representative in the caller's candidate list
     coverable: int        # GUs covered by at least one candidate
 
@@ -242,8 +242,8 @@ def _check_size(problem: CoverProblem, what: str) -> None:
 
 def _solve(problem: CoverProblem, cost: np.ndarray, rows, time_limit_s: float, what: str):
     c_n, m = problem.sets.shape
-    incid = sp.csr_matrix(problem.sets.T.astype(np.float64))            # (M, C)
-    cover = sp.hstack([-incid, sp.identity(m, format="csr")], format="csr")  # y_m - Σ x_c ≤ 0
+    incid = sparse.from_dense(problem.sets.T, np.float64)                # (M, C)
+    cover = sparse.hstack([-incid, sparse.identity(m)])                  # y_m - Σ x_c ≤ 0
     cons = [(cover, -np.inf, 0.0)] + rows
     integrality = np.ones(c_n + m)   # y binary too: continuous y made HiGHS 1.8 print a debug line
     res = milp(cost, cons, integrality, 0.0, 1.0, time_limit_s)
@@ -264,7 +264,7 @@ def exact_max_cover(problem: CoverProblem, n: int, time_limit_s: float) -> np.nd
         return np.zeros(0, np.int64)
     eps = 1.0 / (n + 1)
     cost = np.concatenate([np.full(c_n, eps), -np.ones(m)])
-    budget = (sp.csr_matrix(np.concatenate([np.ones(c_n), np.zeros(m)])[None, :]), -np.inf, n)
+    budget = (sparse.from_dense(np.concatenate([np.ones(c_n), np.zeros(m)])[None, :]), -np.inf, n)
     return _solve(problem, cost, [budget], time_limit_s, "maximum-coverage")
 
 
@@ -280,7 +280,7 @@ def exact_fewest(problem: CoverProblem, need: int, n_max: int, time_limit_s: flo
     if problem.coverable < need or c_n == 0:
         return None
     cost = np.concatenate([np.ones(c_n), -np.full(m, 1.0 / (m + 1))])
-    row = sp.csr_matrix(np.vstack([np.concatenate([np.ones(c_n), np.zeros(m)]),
-                                   np.concatenate([np.zeros(c_n), np.ones(m)])]))
+    row = sparse.from_dense(np.vstack([np.concatenate([np.ones(c_n), np.zeros(m)]),
+                                       np.concatenate([np.zeros(c_n), np.ones(m)])]))
     return _solve(problem, cost, [(row, [-np.inf, need], [n_max, np.inf])],
                   time_limit_s, "set-cover")

@@ -34,9 +34,10 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-import scipy.sparse as sp
 
+from . import sparse
 from ._highs import milp
+from .sparse import CSR
 
 #: largest integer programme attempted (incidences of the reduced coverage matrix)
 MILP_NONZEROS = 400_000
@@ -94,17 +95,16 @@ class SearchReport:
         return {**out, "seconds": round(self.seconds, 2)} if timing else out
 
 
-def _csr(sets) -> sp.csr_matrix:
-    a = sp.csr_matrix(sets, dtype=np.float64) if not sp.issparse(sets) else sets.tocsr().astype(np.float64)
-    a.sum_duplicates()
-    a.data[:] = 1.0
-    return a
+def _csr(sets) -> CSR:
+    """``sets`` (dense bool, CSR or SciPy sparse) as a canonical CSR with every stored entry 1.0."""
+    a = sparse.as_csr(sets).canonical()
+    return a.with_data(np.ones(a.nnz))
 
 
 # --------------------------------------------------------------------------- the coverage matrix
 
 def coverage_matrix(users_xy, pos_m, covers, reach_m: float, cells=None, *, tile_m: float | None = None,
-                    progress: Progress | None = None) -> sp.csr_matrix:
+                    progress: Progress | None = None) -> CSR:
     """(P, M) sparse bool: candidate p serves GU m, computed tile by tile.
 
     ``covers(users, pos, cells) -> (p, m) bool`` is the coverage model (dense on a
@@ -137,13 +137,11 @@ def coverage_matrix(users_xy, pos_m, covers, reach_m: float, cells=None, *, tile
             progress("HP search: coverage matrix", t + 1, len(starts))
     r = np.concatenate(rows) if rows else np.zeros(0, np.int64)
     c = np.concatenate(cols) if cols else np.zeros(0, np.int64)
-    out = sp.csr_matrix((np.ones(len(r)), (r, c)), shape=(len(pos), len(users)))
-    out.sum_duplicates()
-    out.data[:] = 1.0
-    return out
+    out = sparse.from_coo(r, c, np.ones(len(r)), (len(pos), len(users)))
+    return out.with_data(np.ones(out.nnz))
 
 
-def distinct_rows(a: sp.csr_matrix, prefer: np.ndarray | None, users_xy, pos_m) -> np.ndarray:
+def distinct_rows(a: CSR, prefer: np.ndarray | None, users_xy, pos_m) -> np.ndarray:
     """Indices of the candidates kept: non-empty, one per distinct GU set, ordered by preference.
 
     Among equal sets the preferred (lowest ``prefer``), then the one nearest the mean of its
@@ -170,15 +168,15 @@ def distinct_rows(a: sp.csr_matrix, prefer: np.ndarray | None, users_xy, pos_m) 
 
 # --------------------------------------------------------------------------- upper bound
 
-def greedy_cover(a: sp.csr_matrix, need: int, n_max: int, at: sp.csr_matrix | None = None) -> list[int]:
+def greedy_cover(a: CSR, need: int, n_max: int, at: CSR | None = None) -> list[int]:
     """Greedy partial cover: candidates in pick order until ``need`` GUs are served (or ``n_max``).
 
     Ties go to the lowest index (the caller's preference order)."""
     if a.shape[0] == 0:
         return []
-    at = a.T.tocsr() if at is None else at
+    at = a.T if at is None else at
     uncovered = np.ones(a.shape[1])
-    gain = np.asarray(a.sum(axis=1)).ravel()
+    gain = a.row_sums()
     chosen: list[int] = []
     served = 0
     while served < need and len(chosen) < n_max:
@@ -186,52 +184,52 @@ def greedy_cover(a: sp.csr_matrix, need: int, n_max: int, at: sp.csr_matrix | No
         if gain[c] <= 0:
             break
         chosen.append(c)
-        new = a.indices[a.indptr[c]:a.indptr[c + 1]]
+        new = a.row(c)
         new = new[uncovered[new] > 0]
         served += len(new)
         uncovered[new] = 0.0
-        gain -= np.asarray(at[new].sum(axis=0)).ravel()      # those GUs no longer count for anyone
+        gain -= at.rows(new).col_sums()      # those GUs no longer count for anyone
         gain[c] = -1.0
     return chosen
 
 
-def _served(a: sp.csr_matrix, chosen) -> np.ndarray:
-    return np.asarray(a[list(chosen)].sum(axis=0)).ravel() if len(chosen) else np.zeros(a.shape[1])
+def _served(a: CSR, chosen) -> np.ndarray:
+    return a.rows(list(chosen)).col_sums() if len(chosen) else np.zeros(a.shape[1])
 
 
-def swap_refine(a: sp.csr_matrix, chosen: list[int], target: int, budget: Budget, max_rounds: int = 30,
-                at: sp.csr_matrix | None = None) -> list[int]:
+def swap_refine(a: CSR, chosen: list[int], target: int, budget: Budget, max_rounds: int = 30,
+                at: CSR | None = None) -> list[int]:
     """1-swaps that strictly raise the number of GUs served, until ``target`` is met or none helps."""
     chosen = list(chosen)
     counts = _served(a, chosen)
-    at = a.T.tocsr() if at is None else at
+    at = a.T if at is None else at
     for _ in range(max_rounds):
         improved = False
         for p in range(len(chosen)):
             if int((counts > 0).sum()) >= target or budget.expired():
                 return chosen
             c = chosen[p]
-            row = a[c]
+            row = a.row(c)
             others = counts.copy()
-            others[row.indices] -= 1.0
+            others[row] -= 1.0
             free = np.flatnonzero(others == 0)           # GUs no other chosen HP serves
-            gain = np.asarray(at[free].sum(axis=0)).ravel() if free.size else np.zeros(a.shape[0])
+            gain = at.rows(free).col_sums() if free.size else np.zeros(a.shape[0])
             gain[chosen] = -1.0
             best = int(np.argmax(gain))
-            if gain[best] > float((others[row.indices] == 0).sum()) + 1e-9:
+            if gain[best] > float((others[row] == 0).sum()) + 1e-9:
                 chosen[p] = best
                 counts = others
-                counts[a[best].indices] += 1.0
+                counts[a.row(best)] += 1.0
                 improved = True
         if not improved:
             break
     return chosen
 
 
-def heuristic_cover(a: sp.csr_matrix, need: int, n_max: int, budget: Budget,
-                    at: sp.csr_matrix | None = None) -> list[int] | None:
+def heuristic_cover(a: CSR, need: int, n_max: int, budget: Budget,
+                    at: CSR | None = None) -> list[int] | None:
     """Greedy, then one HP fewer at a time by 1-swap local search while it still serves ``need``."""
-    at = a.T.tocsr() if at is None else at
+    at = a.T if at is None else at
     best = greedy_cover(a, need, n_max, at)
     if int((_served(a, best) > 0).sum()) < need:
         return None
@@ -248,8 +246,8 @@ def served_count(sets, chosen) -> int:
     chosen = [int(c) for c in chosen]
     if not chosen:
         return 0
-    if sp.issparse(sets):
-        return int((np.asarray(sets[chosen].sum(axis=0)).ravel() > 0).sum())
+    if isinstance(sets, CSR) or hasattr(sets, "tocsr"):
+        return int((sparse.as_csr(sets).rows(chosen).col_sums() > 0).sum())
     return int(np.asarray(sets)[chosen].any(axis=0).sum())
 
 
@@ -263,15 +261,15 @@ def greedy_prefixes(sets, n_max: int) -> list[list[int]]:
 def max_cover(sets, n: int, budget: Budget) -> np.ndarray:
     """At most ``n`` candidates serving as many GUs as greedy then 1-swaps find (maximum coverage)."""
     a = _csr(sets)
-    at = a.T.tocsr()
+    at = a.T
     chosen = swap_refine(a, greedy_cover(a, a.shape[1], n, at), a.shape[1], budget, at=at)
     return np.asarray(chosen, dtype=np.int64)
 
 
 # --------------------------------------------------------------------------- lower bound
 
-def dual_bound(a: sp.csr_matrix, need: int, budget: Budget, upper: float, iterations: int = BOUND_ITERATIONS,
-               at: sp.csr_matrix | None = None) -> float:
+def dual_bound(a: CSR, need: int, budget: Budget, upper: float, iterations: int = BOUND_ITERATIONS,
+               at: CSR | None = None) -> float:
     """A lower bound of the partial-cover LP (module docstring) by subgradient ascent on the GU weights.
 
     Deterministic: at most ``iterations`` steps, stopping early when the bound reaches the
@@ -279,9 +277,10 @@ def dual_bound(a: sp.csr_matrix, need: int, budget: Budget, upper: float, iterat
     c_n, m = a.shape
     if need <= 0 or c_n == 0:
         return 0.0
-    size = np.asarray(a.sum(axis=1)).ravel()
-    at = a.T.tocsr() if at is None else at
-    biggest = np.asarray(at.multiply(size[None, :]).max(axis=1).todense()).ravel()
+    size = a.row_sums()
+    at = a.T if at is None else at
+    biggest = np.zeros(m)                                          # size of the largest set serving m
+    np.maximum.at(biggest, at.row_ids(), size[at.indices])
     u = np.where(biggest > 0, 1.0 / np.maximum(biggest, 1.0), 0.0)   # 1 / largest set serving m: feasible
     best, lam, stall = -np.inf, 1.0, 0
     for _ in range(iterations):
@@ -296,7 +295,7 @@ def dual_bound(a: sp.csr_matrix, need: int, budget: Budget, upper: float, iterat
                 lam, stall = lam / 2.0, 0
         if best >= upper - 1.0 + 1e-6 or lam < 1e-4 or budget.expired():
             break
-        g = -np.asarray(at @ (load > 1.0).astype(float)).ravel()
+        g = -(at @ (load > 1.0).astype(float))
         g[top] += 1.0
         g[(u <= 0) & (g < 0)] = 0.0
         norm = float(g @ g)
@@ -312,13 +311,13 @@ def _ceil(x: float) -> int:
 
 # --------------------------------------------------------------------------- exact
 
-def milp_fewest(a: sp.csr_matrix, need: int, n_max: int, seconds: float):
+def milp_fewest(a: CSR, need: int, n_max: int, seconds: float):
     """The integer programme of :func:`gcs.deploy_methods.exact_fewest` → (chosen or None, proven, dual bound)."""
     c_n, m = a.shape
     cost = np.concatenate([np.ones(c_n), -np.full(m, 1.0 / (m + 1))])
-    cover = sp.hstack([-a.T.tocsr(), sp.identity(m, format="csr")], format="csr")
-    row = sp.csr_matrix(np.vstack([np.concatenate([np.ones(c_n), np.zeros(m)]),
-                                   np.concatenate([np.zeros(c_n), np.ones(m)])]))
+    cover = sparse.hstack([-a.T, sparse.identity(m)])
+    row = sparse.from_dense(np.vstack([np.concatenate([np.ones(c_n), np.zeros(m)]),
+                                       np.concatenate([np.zeros(c_n), np.ones(m)])]))
     cons = [(cover, -np.inf, 0.0), (row, [-np.inf, need], [n_max, np.inf])]
     res = milp(cost, cons, np.ones(c_n + m), 0.0, 1.0, max(float(seconds), 0.05))
     dual = res.mip_dual_bound
@@ -341,7 +340,7 @@ def fewest_cover(sets, need: int, n_max: int, budget: Budget, progress: Progress
     found (the report's bound says whether one can exist)."""
     a = _csr(sets)
     c_n, m = a.shape
-    at = a.T.tocsr()
+    at = a.T
     coverable = int((np.diff(at.indptr) > 0).sum())
     if coverable < need:
         return None, SearchReport("none", 0, n_max + 1, f"only {coverable} GUs can be served at all", False,
