@@ -1,14 +1,18 @@
-"""gcs.sparse gives scipy.sparse's answers bit for bit (same arrays, same dtypes, same floats)."""
+"""gcs.sparse and gcs.graph give scipy.sparse's answers bit for bit (same arrays, same dtypes, same floats)."""
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.sparse.csgraph import dijkstra as scipy_dijkstra
 
-from gcs import _highs, sparse
+from gcs import _highs, graph, sparse
 from gcs.sparse import CSR
 
 SEEDS = st.integers(0, 2**32 - 1)
@@ -166,10 +170,51 @@ def test_highs_receives_the_same_csc_arrays_as_from_scipy(seed):
             assert _bits(a, b)
 
 
-def test_the_cover_modules_load_without_scipy_sparse():
-    import subprocess
-    import sys
-    code = ("import sys; import gcs.sparse, gcs.hp_search, gcs.deploy_methods, gcs._highs; "
+def _random_graph(rng, symmetric: bool):
+    n = int(rng.integers(1, 40))
+    k = int(rng.integers(0, 4 * n))
+    i, j = rng.integers(0, n, k), rng.integers(0, n, k)
+    keep = np.unique(i * n + j, return_index=True)[1]
+    i, j = i[keep], j[keep]
+    w = rng.choice([1.0, 2.0, np.sqrt(2.0), rng.random() + 0.5], len(i))     # ties: predecessors must agree
+    if symmetric:
+        up = i < j
+        i, j, w = np.r_[i[up], j[up]], np.r_[j[up], i[up]], np.r_[w[up], w[up]]
+    return sparse.from_coo(i, j, w, (n, n)), sp.csr_matrix((w, (i, j)), shape=(n, n))
+
+
+@settings(max_examples=150, deadline=None)
+@given(SEEDS, st.booleans(), st.booleans())
+def test_dijkstra_is_scipys_on_the_same_graph(seed, directed, symmetric):
+    rng = np.random.default_rng(seed)
+    ours, ref = _random_graph(rng, symmetric)
+    src = rng.integers(0, ours.shape[0], int(rng.integers(1, 5)))
+    d, p = graph.dijkstra(ours, src, directed=directed, return_predecessors=True)
+    rd, rp = scipy_dijkstra(ref, directed=directed, indices=src, return_predecessors=True)
+    assert _bits(d, rd) and _bits(p, rp)
+    one = int(src[0])
+    assert _bits(graph.dijkstra(ours, one, directed=directed), scipy_dijkstra(ref, directed=directed, indices=one))
+
+
+def test_another_dijkstra_can_be_put_in():
+    calls = []
+
+    def fake(g, sources, directed, preds):
+        calls.append((g.shape, sources.tolist(), directed, preds))
+        return np.zeros((len(sources), g.shape[0])), None
+
+    try:
+        graph.use(fake)
+        assert graph.dijkstra(sparse.identity(3), 1).tolist() == [0.0, 0.0, 0.0]
+    finally:
+        graph.use(None)
+    assert calls == [((3, 3), [1], True, False)]
+    assert graph.dijkstra(sparse.identity(3), 1).tolist() == [np.inf, 0.0, np.inf]      # SciPy's again
+
+
+def test_the_sparse_modules_and_the_search_load_without_scipy_sparse():
+    code = ("import sys; import gcs.sparse, gcs.graph, gcs.hp_search, gcs.deploy, gcs._highs; "
+            "import gcs.trajectory.anyangle, gcs.trajectory.search; "
             "print(sorted(m for m in sys.modules if m.startswith('scipy.sparse')))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr

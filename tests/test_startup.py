@@ -36,6 +36,14 @@ def test_a_default_plan_loads_none_of_the_heavy_packages_it_does_not_use(tmp_pat
     assert (tmp_path / "plan" / "manifest.json").is_file()
 
 
+def test_a_plans_imports_load_no_scipy_sparse():
+    # scipy.sparse (~0.14 s) comes with the first Dijkstra (gcs.graph), not with gcs's modules
+    out = _run("import sys\n"
+               "import gcs.cli, gcs.commands.plan, gcs.plan, gcs.site, gcs.writer, gcs.output, gcs.mission.templates\n"
+               "print(sorted(m for m in sys.modules if m.startswith('scipy.sparse')))\n")
+    assert out == "[]"
+
+
 def _bfs(nxt: np.ndarray, source: int) -> list[int]:
     dist = [-1] * len(nxt)
     dist[source] = 0

@@ -17,16 +17,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from scipy.sparse import csr_matrix
 
-from .._scipy_parts import dijkstra_function
+from .. import sparse
 from ..errors import UnreachableError
+from ..graph import dijkstra
+from ..sparse import CSR
 
 QUAD_SEGS = 4                  # arc chords per quarter circle of the zones (few vertices, small excess)
 _CIRCUMSCRIBE = 1.0 / math.cos(3.0 * math.pi / (8 * QUAD_SEGS))   # see gcs.grid._dilate
 _SHRINK_M = 1e-3               # a segment may run along a zone's edge: test against the zone shrunk by this
-
-dijkstra = dijkstra_function()   # scipy.sparse.csgraph.dijkstra, without csgraph's linalg imports
 
 
 def exact_clearance_zones(footprints, grow_m: float, margin_m: float = 0.05) -> list:
@@ -80,7 +79,7 @@ class VisibilityGraph:
     points: np.ndarray             # (V, 2)
     prev: np.ndarray
     next: np.ndarray
-    graph: csr_matrix              # (V, V) segment lengths
+    graph: CSR                     # (V, V) segment lengths
     tree: shapely.STRtree          # over the shrunk zones
     memo: dict = field(default_factory=dict, compare=False, repr=False)   # a point's links, computed once
 
@@ -109,7 +108,7 @@ def visibility_graph(zones) -> VisibilityGraph:
     shrunk = [z.buffer(-_SHRINK_M) for z in zones]
     tree = shapely.STRtree([s for s in shrunk if not s.is_empty])
     n = len(pts)
-    vg = VisibilityGraph(zones, pts, prv, nxt, csr_matrix((n, n)), tree)
+    vg = VisibilityGraph(zones, pts, prv, nxt, sparse.empty((n, n)), tree)
     if n < 2:
         return vg
     i, j = np.triu_indices(n, 1)
@@ -118,7 +117,7 @@ def visibility_graph(zones) -> VisibilityGraph:
     free = ~vg.blocked(pts[i], pts[j])
     i, j = i[free], j[free]
     w = np.hypot(*(pts[i] - pts[j]).T)
-    g = csr_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(n, n))
+    g = sparse.from_coo(np.r_[i, j], np.r_[j, i], np.r_[w, w], (n, n))
     return VisibilityGraph(zones, pts, prv, nxt, g, tree)
 
 
@@ -198,13 +197,12 @@ def _field(vg: VisibilityGraph, targets: np.ndarray) -> tuple[np.ndarray, list]:
         direct = _sees(vg, targets[a], targets[b])
         a, b = a[direct], b[direct]
         if "coo" not in vg.memo:
-            vg.memo["coo"] = vg.graph.tocoo()
-        g = vg.memo["coo"]
+            vg.memo["coo"] = vg.graph.row_ids(), vg.graph.indices, vg.graph.data
+        g_row, g_col, g_data = vg.memo["coo"]
         w_nn = np.hypot(*(targets[a] - targets[b]).T)
-        full = csr_matrix((np.r_[g.data, w_nv, w_nv, w_nn, w_nn],
-                           (np.r_[g.row, n + ni, vi, n + a, n + b], np.r_[g.col, vi, n + ni, n + b, n + a])),
-                          shape=(n + m, n + m))
-        dist, pred = dijkstra(full, directed=False, indices=np.arange(n, n + m), return_predecessors=True)
+        full = sparse.from_coo(np.r_[g_row, n + ni, vi, n + a, n + b], np.r_[g_col, vi, n + ni, n + b, n + a],
+                               np.r_[g_data, w_nv, w_nv, w_nn, w_nn], (n + m, n + m))
+        dist, pred = dijkstra(full, np.arange(n, n + m), directed=False, return_predecessors=True)
         vg.memo[key] = dist, pred.tolist()
     return vg.memo[key]
 

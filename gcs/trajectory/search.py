@@ -15,7 +15,7 @@ The graph has one node per free cube (i, j, k) of the :class:`~gcs.grid.Grid`.
   not even at an edge or corner" — the same closed-cell rule as
   :func:`gcs.trajectory.smooth.segment_is_clear`.
 
-Distances come from ``scipy.sparse.csgraph.dijkstra`` on a CSR graph built with
+Distances come from Dijkstra (:func:`gcs.graph.dijkstra`, SciPy's) on a CSR graph built with
 vectorised numpy (no Python loop over cells).  Paths are recovered by descending the
 exact distance-to-goal field from the start with a documented, deterministic
 tie-break (see :func:`shortest_path`).
@@ -28,19 +28,18 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.sparse import csr_array
 
-from .._scipy_parts import dijkstra_function
+from .. import sparse
 from ..errors import UnreachableError
+from ..graph import dijkstra
 from ..grid import Grid
+from ..sparse import CSR
 
 __all__ = ["CubeGraph", "cube_graph", "distances_from", "shortest_path", "pairwise_costs",
            "path_cost", "OFFSETS_6", "OFFSETS_26"]
 
 #: the six axis moves in the tie-break order: +x (east), −x, +y (north), −y, +z (up), −z
 OFFSETS_6 = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 0, -1)], dtype=np.int64)
-
-dijkstra = dijkstra_function()   # scipy.sparse.csgraph.dijkstra, without csgraph's linalg imports
 
 
 def _offsets_26() -> np.ndarray:
@@ -62,7 +61,7 @@ class CubeGraph:
     connectivity: int       # 6 or 26
     node_of: np.ndarray     # (nx, ny, nz) int64 node index, -1 where blocked
     cells: np.ndarray       # (n, 3) int64 cell (i, j, k) of each node
-    csr: csr_array          # (n, n) step costs in units of Δl (symmetric)
+    csr: CSR                # (n, n) step costs in units of Δl (symmetric)
 
     @property
     def offsets(self) -> np.ndarray:
@@ -112,8 +111,7 @@ def cube_graph(free, connectivity: int = 6) -> CubeGraph:
     else:
         src = dst = np.zeros(0, dtype=np.int64)
         w = np.zeros(0)
-    csr = csr_array((w, (src, dst)), shape=(n, n))
-    csr.sort_indices()
+    csr = sparse.from_coo(src, dst, w, (n, n))          # sorted by row, then column
     return CubeGraph(free=free, connectivity=connectivity, node_of=node_of, cells=cells, csr=csr)
 
 
@@ -150,11 +148,11 @@ def distances_from(grid_or_free, source_cell, connectivity: int | None = None) -
     Units of Δl: grid steps for 6-connectivity, Euclidean cube lengths (1, √2, √3 per
     step) for 26.  ``inf`` for blocked or unreachable cubes.  ``grid_or_free``: a Grid,
     a bool free mask or a prebuilt :class:`CubeGraph` (connectivity defaults to 6, or
-    to the graph's own).  Dijkstra (scipy csgraph), one source.
+    to the graph's own).  Dijkstra (:func:`gcs.graph.dijkstra`), one source.
     """
     g = _graph(grid_or_free, connectivity)
     node = _node(g, source_cell, "source")
-    d = dijkstra(g.csr, directed=True, indices=node)
+    d = dijkstra(g.csr, node, directed=True)
     out = np.full(g.free.shape, np.inf)
     out[g.free] = d
     return out
@@ -175,7 +173,7 @@ def shortest_path(free, start, goal, connectivity: int | None = None, *,
     g = _graph(free, connectivity)
     s = _node(g, start, labels[0])
     t = _node(g, goal, labels[1])
-    dist = dijkstra(g.csr, directed=True, indices=t)     # symmetric graph: distance to the goal
+    dist = dijkstra(g.csr, t, directed=True)     # symmetric graph: distance to the goal
     if not np.isfinite(dist[s]):
         raise UnreachableError(
             f"{labels[1]} at cell {tuple(int(v) for v in g.cells[t])} is unreachable from {labels[0]} at "
@@ -217,7 +215,7 @@ def pairwise_costs(free, cells, connectivity: int | None = None, *,
     """(n, n) matrix of exact shortest-path lengths between ``cells`` (units of Δl).
 
     Node 0 is home; the costs feed the HP-order solver (:mod:`gcs.trajectory.tour`).
-    One Dijkstra per node (scipy csgraph), so memory stays O(cubes).  ``labels`` name the
+    One Dijkstra per node (:func:`gcs.graph.dijkstra`), so memory stays O(cubes).  ``labels`` name the
     nodes in errors (default ``home, HP 1, HP 2, …``); an
     :class:`~gcs.errors.UnreachableError` names every node unreachable from node 0.
     """
@@ -231,7 +229,7 @@ def pairwise_costs(free, cells, connectivity: int | None = None, *,
     nodes = np.array([_node(g, c, lab) for c, lab in zip(cells, labels)], dtype=np.int64)
     out = np.empty((n, n))
     for a in range(n):
-        out[a] = dijkstra(g.csr, directed=True, indices=int(nodes[a]))[nodes]
+        out[a] = dijkstra(g.csr, int(nodes[a]), directed=True)[nodes]
         if a == 0 and not np.all(np.isfinite(out[0])):
             bad = [f"{labels[b]} at cell {tuple(int(v) for v in cells[b])}"
                    for b in np.flatnonzero(~np.isfinite(out[0]))]
