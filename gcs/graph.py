@@ -1,10 +1,13 @@
-"""Dijkstra on a :class:`gcs.sparse.CSR` graph, the implementation loaded at the first call.
+"""Dijkstra on a :class:`gcs.sparse.CSR` graph, the implementation chosen at the first call.
 
-The implementation is SciPy's ``scipy.sparse.csgraph.dijkstra`` (through
-:func:`gcs._scipy_parts.dijkstra_function`, without ``csgraph``'s linalg imports); it imports
-``scipy.sparse`` when a plan first searches a path, not when gcs starts.  Another one (a
-compiled kernel, say) can be put in with :func:`use`: it is given the graph, the sources as a
-1-D int64 array, ``directed`` and ``return_predecessors``, and returns SciPy's (K, V) arrays.
+By default the C one of :mod:`gcs.trajectory._native` (``_dijkstra.c``, compiled on first use
+with QLUTP*'s kernels): SciPy's distances bit for bit and its predecessors unless two equally
+short ways tie exactly (``tests/test_native_dijkstra.py``).  When that library cannot be built,
+or ``GCS_KERNELS=numba`` asks for the fallbacks, SciPy's ``scipy.sparse.csgraph.dijkstra``
+(through :func:`gcs._scipy_parts.dijkstra_function`, loaded then: ``scipy.sparse`` costs a
+fresh process ~0.12 s).  Another implementation can be put in with :func:`use`: it is given the
+graph, the sources as a 1-D int64 array, ``directed`` and ``return_predecessors``, and returns
+SciPy's (K, V) arrays (predecessors None when not asked for).
 """
 
 from __future__ import annotations
@@ -24,17 +27,24 @@ def dijkstra(graph: CSR, sources, *, directed: bool = True, return_predecessors:
     lets every edge be walked both ways (an edge stored both ways counts at its smaller weight)."""
     single = np.ndim(sources) == 0
     src = np.atleast_1d(np.asarray(sources, dtype=np.int64)).reshape(-1)
-    if not _impl:
-        _impl.append(_scipy_dijkstra)
-    dist, pred = _impl[0](graph, src, bool(directed), bool(return_predecessors))
+    dist, pred = implementation()(graph, src, bool(directed), bool(return_predecessors))
     if single:
         dist, pred = dist[0], (None if pred is None else pred[0])
     return (dist, pred) if return_predecessors else dist
 
 
-def use(implementation) -> None:
-    """Run :func:`dijkstra` with ``implementation`` from now on (None: SciPy's again)."""
-    _impl[:] = [implementation] if implementation is not None else []
+def implementation():
+    """The implementation :func:`dijkstra` runs (chosen now if not yet: the module doc)."""
+    if not _impl:
+        from .trajectory._native import kernels
+        native = kernels()
+        _impl.append(native.dijkstra if native is not None else _scipy_dijkstra)
+    return _impl[0]
+
+
+def use(impl) -> None:
+    """Run :func:`dijkstra` with ``impl`` from now on (None: chosen again at the next call)."""
+    _impl[:] = [impl] if impl is not None else []
 
 
 _scipy_fn: list = []

@@ -191,7 +191,16 @@ def test_dijkstra_is_scipys_on_the_same_graph(seed, directed, symmetric):
     src = rng.integers(0, ours.shape[0], int(rng.integers(1, 5)))
     d, p = graph.dijkstra(ours, src, directed=directed, return_predecessors=True)
     rd, rp = scipy_dijkstra(ref, directed=directed, indices=src, return_predecessors=True)
-    assert _bits(d, rd) and _bits(p, rp)
+    assert _bits(d, rd) and np.array_equal(p == -9999, rp == -9999)
+    # ties everywhere: the predecessors may differ from SciPy's (tests/test_native_dijkstra.py), never
+    # lie off a shortest path
+    dense = ref.toarray()
+    w = np.where(dense > 0, dense, np.inf)
+    if not directed:
+        w = np.minimum(w, w.T)
+    for k in range(len(src)):
+        v = np.flatnonzero(p[k] != -9999)
+        assert np.array_equal(d[k, p[k, v]] + w[p[k, v], v], d[k, v])
     one = int(src[0])
     assert _bits(graph.dijkstra(ours, one, directed=directed), scipy_dijkstra(ref, directed=directed, indices=one))
 
@@ -209,7 +218,7 @@ def test_another_dijkstra_can_be_put_in():
     finally:
         graph.use(None)
     assert calls == [((3, 3), [1], True, False)]
-    assert graph.dijkstra(sparse.identity(3), 1).tolist() == [np.inf, 0.0, np.inf]      # SciPy's again
+    assert graph.dijkstra(sparse.identity(3), 1).tolist() == [np.inf, 0.0, np.inf]      # the default again
 
 
 def test_the_sparse_modules_and_the_search_load_without_scipy_sparse():

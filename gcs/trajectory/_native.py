@@ -29,7 +29,10 @@ import numpy as np
 from ..errors import ConfigError
 from .mdp import LINE_SCALE
 
-SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_dyna.c")
+_HERE = os.path.dirname(os.path.abspath(__file__))
+SOURCE = os.path.join(_HERE, "_dyna.c")
+#: every C file of the library: QLUTP*'s kernels and Dijkstra (:func:`dijkstra`, for :mod:`gcs.graph`)
+SOURCES = (SOURCE, os.path.join(_HERE, "_dijkstra.c"))
 FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off")
 _ABI = 1                               # ABI_VERSION of _dyna.c
 _lib: ctypes.CDLL | None = None
@@ -44,6 +47,7 @@ _SIGNATURES = {
     "gcs_bfs_steps": [_P, _I, _I, _I, _I, _I, _I],
     "gcs_dyna_abi": [],
     "gcs_dyna_line_scale": [],
+    "gcs_dijkstra": [ctypes.c_int32, _P, _P, _P, _P, _P, _P, ctypes.c_int32, _P, _P, _P],
 }
 
 
@@ -81,8 +85,9 @@ def library_name(cc: list[str]) -> str:
     import hashlib
     import platform
     h = hashlib.sha256()
-    with open(SOURCE, "rb") as f:
-        h.update(f.read())
+    for src in SOURCES:
+        with open(src, "rb") as f:
+            h.update(f.read())
     h.update(repr((cc, FLAGS, sys.platform, platform.machine(), ctypes.sizeof(ctypes.c_void_p))).encode())
     return f"_dyna-{h.hexdigest()[:20]}.so"
 
@@ -106,7 +111,7 @@ def _compile(cc: list[str], path: str) -> bool:
     fd, tmp = tempfile.mkstemp(dir=os.path.dirname(path), prefix=".build-", suffix=".so")
     os.close(fd)
     try:
-        p = subprocess.run([*cc, *FLAGS, "-o", tmp, SOURCE, "-lm"], stdin=subprocess.DEVNULL,
+        p = subprocess.run([*cc, *FLAGS, "-o", tmp, *SOURCES, "-lm"], stdin=subprocess.DEVNULL,
                            capture_output=True, text=True, timeout=120)
         if p.returncode != 0:
             _debug(f"{' '.join(cc)} failed (exit {p.returncode}): {p.stderr.strip()[-500:]}")
@@ -127,7 +132,7 @@ def _load(path: str) -> ctypes.CDLL | None:
         lib = ctypes.CDLL(path)
         for name, args in _SIGNATURES.items():
             fn = getattr(lib, name)
-            fn.argtypes, fn.restype = args, _I
+            fn.argtypes, fn.restype = args, (ctypes.c_int if name == "gcs_dijkstra" else _I)
         if lib.gcs_dyna_abi() != _ABI or lib.gcs_dyna_line_scale() != LINE_SCALE:
             raise OSError("ABI or LINE_SCALE mismatch")
         return lib
@@ -144,7 +149,7 @@ def _build_and_load() -> ctypes.CDLL | None:
     try:
         name = library_name(cc)
     except OSError as e:
-        _debug(f"cannot read {SOURCE}: {e}")
+        _debug(f"cannot read the C sources: {e}")
         return None
     for d in cache_dirs():
         if not _usable_dir(d):
@@ -268,3 +273,27 @@ def bfs_steps(blocked, nx, ny, nz, source, target):
     if d < -1:
         raise MemoryError("native bfs_steps: out of memory")
     return d
+
+
+def dijkstra(graph, sources, directed: bool, return_predecessors: bool):
+    """Shortest-path lengths (and predecessors) from each of ``sources`` over the
+    :class:`gcs.sparse.CSR` ``graph``, SciPy's arrays (``_dijkstra.c``; a :func:`gcs.graph.use` implementation)."""
+    n = int(graph.shape[0])
+    a = [np.ascontiguousarray(graph.indptr, dtype=_I4), np.ascontiguousarray(graph.indices, dtype=_I4),
+         np.ascontiguousarray(graph.data, dtype=_F8)]
+    if directed:
+        t = [None, None, None]
+    else:
+        gt = graph.T
+        t = [np.ascontiguousarray(gt.indptr, dtype=_I4), np.ascontiguousarray(gt.indices, dtype=_I4),
+             np.ascontiguousarray(gt.data, dtype=_F8)]
+    src = np.ascontiguousarray(sources, dtype=_I4).reshape(-1)
+    if src.size and (src.min() < 0 or src.max() >= n):
+        raise ValueError(f"dijkstra: a source outside the graph's {n} nodes")
+    dist = np.empty((len(src), n), dtype=_F8)
+    pred = np.empty((len(src), n), dtype=_I4) if return_predecessors else None
+    rc = _lib.gcs_dijkstra(n, *(x.ctypes.data for x in a), *(None if x is None else x.ctypes.data for x in t),
+                           len(src), src.ctypes.data, dist.ctypes.data, None if pred is None else pred.ctypes.data)
+    if rc != 0:
+        raise MemoryError("native dijkstra: out of memory")
+    return dist, pred
