@@ -8,7 +8,8 @@ packages' ``__init__`` files import far more: ``scipy.sparse.csgraph`` pulls in
 (0.15–0.3 s), which is most of ``gcs plan``'s start-up.  :func:`submodule` imports
 just the compiled module: the same object SciPy's own functions are, so the
 results are the same.  If SciPy's layout differs (another version), it imports
-the package normally instead.
+the package normally instead.  :mod:`gcs._proj` loads pyproj's transformer the same way
+(``lazy=True``: pyproj stays importable as a whole, see :func:`submodule`).
 """
 
 from __future__ import annotations
@@ -17,19 +18,46 @@ import importlib
 import importlib.util
 import sys
 import threading
+import types
 
 _lock = threading.Lock()
+#: lazy stand-ins whose ``__init__`` has not run yet: name -> loader
+_pending: dict = {}
 
 
-def submodule(name: str, skip: tuple[str, ...]):
+class _LazyPackage(types.ModuleType):
+    """A package whose ``__init__`` runs at its first use, after its parent's (as a normal import orders them)."""
+
+    def __getattribute__(self, attr):
+        name = types.ModuleType.__getattribute__(self, "__name__")
+        parent = sys.modules.get(name.rpartition(".")[0])
+        if isinstance(parent, _LazyPackage):
+            getattr(parent, "__name__")         # its __init__ imports this package too (and so runs it)
+        loader = _pending.pop(name, None)
+        if loader is not None:
+            self.__class__ = types.ModuleType
+            try:
+                loader.exec_module(self)
+            except BaseException:               # still lazy: the next use tries again
+                _pending[name] = loader
+                self.__class__ = _LazyPackage
+                raise
+        return types.ModuleType.__getattribute__(self, attr)
+
+
+def submodule(name: str, skip: tuple[str, ...], *, lazy: bool = False, also: tuple[str, ...] = ()):
     """Import module ``name`` without running the ``__init__`` of the packages ``skip`` (outermost first).
 
     A package in ``skip`` that is already imported is used as it is.  The stand-ins
     for the others are removed again afterwards, so a later ``import`` of such a
     package runs its ``__init__`` normally (and reuses the submodules loaded here).
-    Returns None when that does not work."""
+    ``lazy=True`` keeps them instead, as lazy packages: the first use of one (``import`` it,
+    any attribute) runs its ``__init__`` (its parent's first) in that same module, which then
+    also holds the submodules loaded here as attributes, as after a normal import.  ``also``:
+    more modules to import under the stand-ins.  Returns None when that does not work."""
     with _lock:
         stand_ins = {}
+        done = False
         try:
             for pkg in skip:
                 if pkg not in sys.modules:
@@ -37,13 +65,28 @@ def submodule(name: str, skip: tuple[str, ...]):
                     if spec is None or spec.submodule_search_locations is None:
                         return None
                     stand_ins[pkg] = sys.modules[pkg] = importlib.util.module_from_spec(spec)
-            return importlib.import_module(name)
+                    parent, _, child = pkg.rpartition(".")
+                    if lazy and parent in sys.modules:
+                        setattr(sys.modules[parent], child, stand_ins[pkg])
+            mod = importlib.import_module(name)
+            for other in also:
+                importlib.import_module(other)
+            if lazy:
+                for pkg, stand_in in stand_ins.items():
+                    _pending[pkg] = stand_in.__spec__.loader
+                    stand_in.__class__ = _LazyPackage
+            done = True
+            return mod
         except ImportError:
             return None
         finally:
-            for pkg, mod in stand_ins.items():
-                if sys.modules.get(pkg) is mod:
-                    del sys.modules[pkg]
+            if not (lazy and done):
+                for pkg, stand_in in stand_ins.items():
+                    if sys.modules.get(pkg) is stand_in:
+                        del sys.modules[pkg]
+                        parent, _, child = pkg.rpartition(".")
+                        if lazy and getattr(sys.modules.get(parent), child, None) is stand_in:
+                            delattr(sys.modules[parent], child)
 
 
 def dijkstra_function():

@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from pyproj import Transformer
 from shapely.geometry.base import BaseGeometry
+
+from ._proj import from_pipeline
 
 #: radius (m) within which the frame is promised to round-trip to < 1 mm (tests/test_geo.py)
 ROUND_TRIP_RADIUS_M = 50_000.0
@@ -54,8 +55,8 @@ class LocalFrame:
 
     lat0: float
     lon0: float
-    _fwd: Transformer = field(init=False, repr=False, compare=False)
-    _inv: Transformer = field(init=False, repr=False, compare=False)
+    _fwd: object = field(init=False, repr=False, compare=False)     # gcs._proj.from_pipeline's transformers
+    _inv: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         lat0, lon0 = float(self.lat0), float(self.lon0)   # numpy scalars would repr as np.float64(..)
@@ -64,8 +65,8 @@ class LocalFrame:
         object.__setattr__(self, "lat0", lat0)
         object.__setattr__(self, "lon0", lon0)
         fwd, inv = frame_pipelines(lat0, lon0)
-        object.__setattr__(self, "_fwd", Transformer.from_pipeline(fwd))
-        object.__setattr__(self, "_inv", Transformer.from_pipeline(inv))
+        object.__setattr__(self, "_fwd", from_pipeline(fwd))
+        object.__setattr__(self, "_inv", from_pipeline(inv))
 
     def to_local(self, lon, lat):
         """(lon, lat) degrees → (east, north) metres; arrays or scalars."""

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
-from pyproj import Transformer
 
 from .errors import InputError
 
@@ -45,7 +44,7 @@ class Terrain:
     centres_m: np.ndarray         # (rows, cols, 2) local east/north of every pixel centre
     pixel_diag_m: float           # largest distance between diagonal pixel neighbours (m)
     home_amsl_m: float            # DEM at home
-    _to_dem: Transformer = field(repr=False, compare=False)
+    _to_dem: pyproj.Transformer = field(repr=False, compare=False)
     _inverse: tuple = field(repr=False, compare=False)   # affine coefficients world → (col, row)
     _frame: object = field(repr=False, compare=False)
 
@@ -181,6 +180,7 @@ class Terrain:
 def load_terrain(path: str | os.PathLike, frame) -> Terrain:
     """Read band 1 of a GeoTIFF DEM (m AMSL) with rasterio and place it in ``frame`` (the site's)."""
     import rasterio
+    from pyproj import Transformer          # here: a plan without a DEM needs only gcs._proj's pipelines
     from rasterio.errors import RasterioIOError
 
     source = os.fspath(path)
