@@ -99,8 +99,11 @@ def dijkstra_function():
 
 
 def highs_core():
-    """SciPy's HiGHS bindings (``scipy.optimize._highspy._core``), or None if SciPy has none there."""
+    """SciPy's HiGHS bindings (``scipy.optimize._highspy._core``), or None if SciPy has none there.
+
+    Not even ``scipy/__init__`` runs (0.01 s: its version checks, ``scipy._lib._testutils`` with
+    subprocess): the extension is a C++ module that needs nothing of SciPy's."""
     try:
-        return submodule("scipy.optimize._highspy._core", ("scipy.optimize", "scipy.optimize._highspy"))
+        return submodule("scipy.optimize._highspy._core", ("scipy", "scipy.optimize", "scipy.optimize._highspy"))
     except Exception:     # noqa: BLE001 - a foreign layout: the caller falls back to scipy.optimize.milp
         return None

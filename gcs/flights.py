@@ -29,7 +29,6 @@ from .mission.templates import MissionTemplate
 from .route import Route
 from .site import Site
 from .terrain import grounded, spot_ground_m, uav_mission
-from .terrain_follow import check_terrain_flights
 from .swarm import (Formation, best_launch_bearing_deg, check_separation, hover_tracks, launch_spots,
                     swarm_paths)
 from .trajectory.flown import ExactClearance
@@ -209,6 +208,8 @@ def fly_sorties_on(site, cfg, template, autopilot, formation, world, groups, rou
                     paths, sep = rtl_paths, check_separation(rtl_paths, formation)
             verify_flights(site, world, formation, paths, cfg.grid.clearance_m, cruise_band(cfg))
             if cfg.site.alt_frame == "terrain":   # flown following the ground: rechecked as flown
+                from .terrain_follow import check_terrain_flights   # only then (issue 10 start-up)
+
                 sep = check_terrain_flights(site, cfg, formation, spots, tracks)
             check_inside(paths, fence, [formation.name(u) for u in range(formation.size)], cfg.site.boundary)
             check_endurance(formation, paths, template, len(group))

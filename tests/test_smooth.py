@@ -155,3 +155,17 @@ def test_every_smoothed_segment_passes_an_independent_dense_sampling_check(scene
     for p, q in zip(poly[:-1], poly[1:]):
         assert _dense_clear(g, p, q)
     assert polyline_length_m(poly) <= polyline_length_m(cell_centres(g, path)) + 1e-9
+
+
+def test_unique_floats_is_np_unique_bit_for_bit():
+    # segment_cells' np.unique without np.unique's import of numpy.ma (issue 10 start-up)
+    from gcs.trajectory.smooth import _unique_floats
+
+    rng = np.random.default_rng(8)
+    for k in range(3000):
+        n = int(rng.integers(0, 60))
+        a = np.round(rng.normal(size=n), int(rng.integers(0, 3)))
+        for every, value in ((3, -0.0), (5, 0.0), (7, np.nan)):
+            if k % every == 0:
+                a[rng.random(n) < 0.2] = value
+        assert _unique_floats(a.copy()).tobytes() == np.unique(a).tobytes()

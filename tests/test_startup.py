@@ -16,9 +16,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 
-#: loaded by none of the default plan's steps (SciPy's heavy packages, K-means, plotting)
+#: loaded by none of the default plan's steps (SciPy's heavy packages and its own __init__, numpy.ma,
+#: K-means, plotting, terrain following, pyproj's network code: see also tests/test_proj.py)
 NOT_FOR_A_PLAN = ("scipy.optimize", "scipy.linalg", "scipy.sparse.linalg", "scipy.special", "scipy.fft",
-                  "sklearn", "matplotlib", "joblib", "rasterio", "mavsdk")
+                  "scipy._lib", "numpy.ma", "sklearn", "matplotlib", "joblib", "rasterio", "mavsdk",
+                  "gcs.terrain_follow", "pyproj.network", "urllib.request")
 
 
 def _run(code: str) -> str:

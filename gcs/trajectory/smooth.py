@@ -71,6 +71,20 @@ def _closed_cells(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def _unique_floats(t: np.ndarray) -> np.ndarray:
+    """``np.unique(t)`` of a 1-D float array, computed as numpy computes it (floats take its sort path).
+
+    np.unique's first call imports numpy.ma (0.01 s of ``gcs plan``'s start-up, issue 10) only to
+    ask whether ``t`` is masked; NaNs (which np.unique merges) are left to np.unique itself."""
+    s = np.sort(t)
+    if s.size and np.isnan(s[-1]):
+        return np.unique(t)
+    keep = np.empty(s.shape, dtype=bool)
+    keep[:1] = True
+    keep[1:] = s[1:] != s[:-1]
+    return s[keep]
+
+
 def segment_cells(grid: Grid, p, q, band_m: tuple[float, float] | None = None):
     """The cells the rule of :func:`segment_is_clear` tests for the segment p → q, and the altitude there.
 
@@ -94,7 +108,7 @@ def segment_cells(grid: Grid, p, q, band_m: tuple[float, float] | None = None):
             lo, hi = sorted((u0[a], u0[a] + d[a]))
             lines = np.arange(np.ceil(lo), np.floor(hi) + 1.0)
             ts.append((lines - u0[a]) / d[a])
-    t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+    t = _unique_floats(np.clip(np.concatenate(ts), 0.0, 1.0))
     xy = u0[None, :] + t[:, None] * d[None, :]
     z = p[2] + t * (q[2] - p[2])
     ilo, ihi = _closed_cells(xy[:, 0])
