@@ -109,6 +109,20 @@ def test_command_names_round_trip_over_the_whole_mav_cmd_enum():
     assert frame_name(3) == "GLOBAL_RELATIVE_ALT"
 
 
+def test_the_constants_gcs_writes_are_ardupilotmegas():
+    # gcs.mission.items takes them from the common dialect (lighter to import), which ardupilotmega includes
+    from gcs.mission import items
+
+    assert items.mavlink2.__name__ == "pymavlink.dialects.v20.common"
+    for name in dir(items.mavlink2):
+        value = getattr(items.mavlink2, name)
+        if name.isupper() and isinstance(value, int) and not name.endswith("ENUM_END"):
+            assert getattr(M, name) == value, name
+    for enum, entries in items.mavlink2.enums.items():
+        assert all(M.enums[enum][v].name == e.name for v, e in entries.items() if not e.name.endswith("ENUM_END"))
+    assert command_name(M.MAV_CMD_DO_AUX_FUNCTION) == "DO_AUX_FUNCTION"      # ArduPilot's own
+
+
 @settings(max_examples=60, deadline=None)
 @given(items(seq=7), st.integers(1, 255), st.integers(0, 255))
 def test_mavlink_round_trip_gives_the_wire_item(item, sysid, compid):

@@ -17,10 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 
 #: loaded by none of the default plan's steps (SciPy's heavy packages and its own __init__, numpy.ma,
-#: K-means, plotting, terrain following, pyproj's network code: see also tests/test_proj.py)
+#: K-means, plotting, terrain following, pyproj's network code (tests/test_proj.py), pymavlink's
+#: ardupilotmega dialect (gcs.mission.items writes common's constants, the same values))
 NOT_FOR_A_PLAN = ("scipy.optimize", "scipy.linalg", "scipy.sparse.linalg", "scipy.special", "scipy.fft",
                   "scipy._lib", "numpy.ma", "sklearn", "matplotlib", "joblib", "rasterio", "mavsdk",
-                  "gcs.terrain_follow", "pyproj.network", "urllib.request")
+                  "gcs.terrain_follow", "pyproj.network", "urllib.request",
+                  "pymavlink.dialects.v20.ardupilotmega")
 
 
 def _run(code: str) -> str:

@@ -12,11 +12,10 @@ there (``NAV_LAND``).  Every nav item is in MAV_FRAME_GLOBAL_RELATIVE_ALT.
 from __future__ import annotations
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from ..errors import SafetyError
 from ..geo import LocalFrame
-from .items import Home, Mission, MissionItem
+from .items import Home, Mission, MissionItem, mavlink2
 from .templates import MissionTemplate
 
 FRAME = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT

@@ -27,7 +27,10 @@ from typing import Iterable, Sequence
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
+# the constants: MAVLink's common dialect, which ardupilotmega includes with the same values
+# (tests/test_mission_items.py) and which loads in less time (issue 10 start-up); names, ArduPilot's
+# own commands among them, come from ardupilotmega (_names)
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from ..errors import MissionFormatError  # noqa: E402
 
@@ -354,9 +357,16 @@ def for_autopilot(mission: Mission, autopilot: str) -> Mission:
     return replace(mission, items=items, autopilot="ardupilot")
 
 
+def _names():
+    """pymavlink's ardupilotmega dialect (common's enums and ArduPilot's), imported at the first name asked for."""
+    from pymavlink.dialects.v20 import ardupilotmega
+
+    return ardupilotmega
+
+
 def command_name(command: int) -> str:
     """MAV_CMD name without the prefix, e.g. 16 -> ``"NAV_WAYPOINT"``; unknown -> ``"UNKNOWN_<n>"``."""
-    entry = mavlink2.enums["MAV_CMD"].get(command)
+    entry = _names().enums["MAV_CMD"].get(command)
     return entry.name.removeprefix("MAV_CMD_") if entry is not None else f"UNKNOWN_{command}"
 
 
@@ -364,7 +374,7 @@ def command_id(name: str) -> int:
     """MAV_CMD value of ``"NAV_WAYPOINT"`` or ``"MAV_CMD_NAV_WAYPOINT"`` (case-insensitive)."""
     full = name.strip().upper()
     full = full if full.startswith("MAV_CMD_") else "MAV_CMD_" + full
-    value = getattr(mavlink2, full, None)
+    value = getattr(_names(), full, None)
     if not isinstance(value, int) or full.endswith("ENUM_END"):
         raise MissionFormatError(f"MAVLink command {name!r} is unknown; use a MAV_CMD name such as NAV_WAYPOINT")
     return value
@@ -372,12 +382,11 @@ def command_id(name: str) -> int:
 
 def frame_name(frame: int) -> str:
     """MAV_FRAME name without the prefix, e.g. 3 -> ``"GLOBAL_RELATIVE_ALT"``."""
-    entry = mavlink2.enums["MAV_FRAME"].get(frame)
+    entry = _names().enums["MAV_FRAME"].get(frame)
     return entry.name.removeprefix("MAV_FRAME_") if entry is not None else f"UNKNOWN_{frame}"
 
 
-def to_mavlink(item: MissionItem, mav: mavlink2.MAVLink, target_system: int,
-               target_component: int) -> mavlink2.MAVLink_mission_item_int_message:
+def to_mavlink(item: MissionItem, mav, target_system: int, target_component: int):
     """The ``MISSION_ITEM_INT`` message for ``item``, encoded by ``mav`` (a MAVLink 2 ``ardupilotmega.MAVLink``)."""
     return mav.mission_item_int_encode(target_system, target_component, item.seq, item.frame, item.command,
                                        item.current, item.autocontinue, item.param1, item.param2, item.param3,

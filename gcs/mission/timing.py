@@ -38,10 +38,8 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2
-
 from ..errors import SafetyError
-from .items import Mission, MissionItem
+from .items import Mission, MissionItem, mavlink2
 from .templates import MissionTemplate
 
 C = mavlink2
