@@ -27,9 +27,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
-# the constants: MAVLink's common dialect, which ardupilotmega includes with the same values
-# (tests/test_mission_items.py) and which loads in less time (issue 10 start-up); names, ArduPilot's
-# own commands among them, come from ardupilotmega (_names)
+# constants from the common dialect: ardupilotmega's values, faster to import (issue 10); names: _names
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from ..errors import MissionFormatError  # noqa: E402
@@ -360,7 +358,6 @@ def for_autopilot(mission: Mission, autopilot: str) -> Mission:
 def _names():
     """pymavlink's ardupilotmega dialect (common's enums and ArduPilot's), imported at the first name asked for."""
     from pymavlink.dialects.v20 import ardupilotmega
-
     return ardupilotmega
 
 
