@@ -28,6 +28,7 @@ import shapely
 from pyproj import Transformer
 
 from .errors import InputError
+from .trajectory.smooth import sorted_unique
 
 MAX_PIXELS = 50_000_000      # refuse DEMs larger than this (read whole into memory)
 
@@ -94,7 +95,7 @@ class Terrain:
                 if a[1] != a[0]:
                     lines = np.arange(np.ceil(min(a)), np.floor(max(a)) + 1.0)
                     ts.append((lines - a[0]) / (a[1] - a[0]))
-        return np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+        return sorted_unique(np.clip(np.concatenate(ts), 0.0, 1.0))
 
     def keeps_band(self, p, q, lo_m: float, hi_m: float, clearance_m: float) -> bool:
         """The straight segment p → q (east, north, up above home's ground) stays ``lo_m`` … ``hi_m`` above

@@ -155,3 +155,14 @@ def test_every_smoothed_segment_passes_an_independent_dense_sampling_check(scene
     for p, q in zip(poly[:-1], poly[1:]):
         assert _dense_clear(g, p, q)
     assert polyline_length_m(poly) <= polyline_length_m(cell_centres(g, path)) + 1e-9
+
+
+def test_sorted_unique_is_np_unique_bit_for_bit():
+    from gcs.trajectory.smooth import sorted_unique
+    rng = np.random.default_rng(0)
+    for t in range(500):
+        n = int(rng.integers(0, 12))
+        x = rng.choice([0.0, 0.5, 1.0, np.nan, 0.25, 1e-300, -0.0], n) if t % 2 else rng.random(n)
+        a, b = sorted_unique(x), np.unique(x)
+        assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+        assert np.array_equal(np.signbit(a), np.signbit(b))

@@ -71,6 +71,16 @@ def _closed_cells(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def sorted_unique(x: np.ndarray) -> np.ndarray:
+    """``np.unique(x)`` of a 1-D float array (sorted, NaNs folded into one), without the ``numpy.ma``
+    import that ``np.unique`` makes on its first call (10 ms of a fresh plan)."""
+    s = np.sort(np.asarray(x).ravel())
+    if s.size < 2:
+        return s
+    nan = np.isnan(s)
+    return s[np.r_[True, (s[1:] != s[:-1]) & ~(nan[1:] & nan[:-1])]]
+
+
 def segment_cells(grid: Grid, p, q, band_m: tuple[float, float] | None = None):
     """The cells the rule of :func:`segment_is_clear` tests for the segment p → q, and the altitude there.
 
@@ -94,7 +104,7 @@ def segment_cells(grid: Grid, p, q, band_m: tuple[float, float] | None = None):
             lo, hi = sorted((u0[a], u0[a] + d[a]))
             lines = np.arange(np.ceil(lo), np.floor(hi) + 1.0)
             ts.append((lines - u0[a]) / d[a])
-    t = np.unique(np.clip(np.concatenate(ts), 0.0, 1.0))
+    t = sorted_unique(np.clip(np.concatenate(ts), 0.0, 1.0))
     xy = u0[None, :] + t[:, None] * d[None, :]
     z = p[2] + t * (q[2] - p[2])
     ilo, ihi = _closed_cells(xy[:, 0])
