@@ -35,7 +35,7 @@ from shapely.geometry.polygon import orient
 from .config import FenceConfig, GridConfig
 from .errors import SafetyError
 from .geo import LocalFrame
-from .mission.items import Mission, MissionItem
+from .mission.items import Mission, MissionItem, numbered
 from .mission.qgc_plan import fence_polygon, rally_point
 from .site import Site
 
@@ -171,9 +171,7 @@ def fence_items(fence: Fence, frame: LocalFrame) -> tuple[tuple[MissionItem, ...
         fitems += fence_polygon(_latlon(frame, ring), inclusion=False)
     rally = [rally_point(lat, lon, float(r[2])) for (lat, lon), r in zip(_latlon(frame, fence.rally_m[:, :2]),
                                                                          fence.rally_m)]
-    seqd = lambda items: tuple(MissionItem(i, it.frame, it.command, *it.params, it.x, it.y, it.z, it.autocontinue,
-                                           int(i == 0), it.mission_type) for i, it in enumerate(items))
-    return seqd(fitems), seqd(rally)
+    return numbered(fitems, 0), numbered(rally, 0)
 
 
 def with_fence(mission: Mission, fence: Fence, frame: LocalFrame) -> Mission:

@@ -312,15 +312,21 @@ class Mission:
                 raise MissionFormatError("Mission.assemble(autopilot='ardupilot') needs home= (item 0 is home)")
             body.insert(0, home.item())
         first = 1 if autopilot == "ardupilot" else 0
-        out = tuple(replace(it, seq=i, current=int(i == first)) for i, it in enumerate(body))
+        out = numbered(body, first)
         for name in ("fence", "rally"):             # numbered as MAVSDK's .plan importer does
-            meta[name] = tuple(replace(it, seq=i, current=int(i == 0)) for i, it in enumerate(meta.get(name, ())))
+            meta[name] = numbered(meta.get(name, ()), 0)
         return cls(out, autopilot=autopilot, home=home, **meta)
 
     @property
     def flight_items(self) -> tuple[MissionItem, ...]:
         """The items after the home item (all items for PX4)."""
         return self.items[1:] if self.autopilot == "ardupilot" else self.items
+
+
+def numbered(items: Iterable[MissionItem], first: int) -> tuple[MissionItem, ...]:
+    """``items`` with seq 0, 1, … and ``current`` set on item ``first`` only (items already so are kept)."""
+    return tuple(it if it.seq == i and it.current == (i == first) else replace(it, seq=i, current=int(i == first))
+                 for i, it in enumerate(items))
 
 
 def _renumber(items: Sequence[MissionItem], jump_shift: int) -> tuple[MissionItem, ...]:
@@ -420,5 +426,5 @@ def wire_equal(a: MissionItem, b: MissionItem) -> bool:
 
 
 __all__ = ["AUTOPILOTS", "WIRE_ALT_TOL_M", "Home", "Mission", "MissionItem", "command_id", "command_name",
-           "deg_to_e7", "f32", "for_autopilot", "format_f32", "frame_name", "from_mavlink", "round_half_away",
+           "deg_to_e7", "f32", "for_autopilot", "format_f32", "frame_name", "from_mavlink", "numbered", "round_half_away",
            "to_mavlink", "wire_diff", "wire_equal", "xy_scale", "mavlink2"]
