@@ -58,37 +58,45 @@ def _debug(msg: str) -> None:
     logging.getLogger(__name__).debug("native kernels unavailable, numba's are used: %s", msg)
 
 
-def cache_dirs() -> list[str]:
-    """Where the compiled library may live, in order of preference."""
+def cache_dirs():
+    """Where the compiled library may live, in order of preference (the temporary one is worked out,
+    and ``tempfile`` imported, only when the first is not usable)."""
     if os.environ.get("GCS_CACHE_DIR"):
-        first = os.environ["GCS_CACHE_DIR"]
+        yield os.environ["GCS_CACHE_DIR"]
     else:
-        first = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-                             "gcs")
+        yield os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+                           "gcs")
     import tempfile
     uid = os.getuid() if hasattr(os, "getuid") else "user"
-    return [first, os.path.join(tempfile.gettempdir(), f"gcs-{uid}")]
+    yield os.path.join(tempfile.gettempdir(), f"gcs-{uid}")
 
 
-def _compiler() -> list[str] | None:
-    """``$CC`` (split as a shell would), else ``cc``, if found; None if not."""
-    import shutil
-    cc = ["cc"]
+def _compiler() -> list[str]:
+    """``$CC`` (split as a shell would), else ``cc`` (whether it exists is checked before compiling)."""
     if os.environ.get("CC"):
         import shlex
-        cc = shlex.split(os.environ["CC"])
-    return cc if cc and shutil.which(cc[0]) else None
+        return shlex.split(os.environ["CC"]) or ["cc"]
+    return ["cc"]
+
+
+def _have(cc: list[str]) -> bool:
+    import shutil
+    return shutil.which(cc[0]) is not None
 
 
 def library_name(cc: list[str]) -> str:
     """File name of the library built from the current source with ``cc`` on this platform."""
     import hashlib
-    import platform
+    if hasattr(os, "uname"):
+        machine = os.uname().machine          # what platform.machine() gives, without importing platform
+    else:
+        import platform
+        machine = platform.machine()
     h = hashlib.sha256()
     for src in SOURCES:
         with open(src, "rb") as f:
             h.update(f.read())
-    h.update(repr((cc, FLAGS, sys.platform, platform.machine(), ctypes.sizeof(ctypes.c_void_p))).encode())
+    h.update(repr((cc, FLAGS, sys.platform, machine, ctypes.sizeof(ctypes.c_void_p))).encode())
     return f"_dyna-{h.hexdigest()[:20]}.so"
 
 
@@ -143,9 +151,6 @@ def _load(path: str) -> ctypes.CDLL | None:
 
 def _build_and_load() -> ctypes.CDLL | None:
     cc = _compiler()
-    if cc is None:
-        _debug(f"no C compiler ({os.environ.get('CC') or 'cc'} not found)")
-        return None
     try:
         name = library_name(cc)
     except OSError as e:
@@ -164,6 +169,9 @@ def _build_and_load() -> ctypes.CDLL | None:
                 os.unlink(path)
             except OSError:
                 continue
+        if not _have(cc):
+            _debug(f"no C compiler ({' '.join(cc)} not found)")
+            return None
         try:
             built = _compile(cc, path)
         except OSError as e:                      # the directory refused the temporary file
