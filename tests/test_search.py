@@ -158,3 +158,47 @@ def test_grid_input_uses_its_free_cubes_and_graph_connectivity_is_checked():
     assert not np.isfinite(distances_from(grid, (0, 0, 0))[2, 0, 0])
     with pytest.raises(ValueError, match="26-connected"):
         distances_from(cube_graph(grid, 26), (0, 0, 0), connectivity=6)
+
+
+def _numpy_walk(g, dist, s, t):
+    """The walk of shortest_path as it was, in numpy (the reference of the plain-Python one)."""
+    offsets = g.offsets
+    rank_lut = np.full(27, 99, dtype=np.int64)
+    rank_lut[(offsets + 1) @ np.array([9, 3, 1])] = np.arange(len(offsets))
+    indptr, indices, data = g.csr.indptr, g.csr.indices, g.csr.data
+    a = g.cells[s].astype(float)
+    u = g.cells[t] - a
+    u = u / max(np.linalg.norm(u), 1e-300)
+    path, cur, prev_rank = [s], s, -1
+    while cur != t:
+        nb = indices[indptr[cur]:indptr[cur + 1]]
+        w = data[indptr[cur]:indptr[cur + 1]]
+        tol = 1e-9 * max(1.0, dist[cur])
+        cand = nb[np.abs(dist[nb] + w - dist[cur]) <= tol]
+        ranks = rank_lut[(g.cells[cand] - g.cells[cur] + 1) @ np.array([9, 3, 1])]
+        rel = g.cells[cand] - a
+        off = np.linalg.norm(rel - (rel @ u)[:, None] * u[None, :], axis=1)
+        ranks = np.where(off <= off.min() + 1e-9, ranks, 99)
+        pick = int(np.flatnonzero(ranks == prev_rank)[0]) if prev_rank in ranks else int(np.argmin(ranks))
+        cur, prev_rank = int(cand[pick]), int(ranks[pick])
+        path.append(cur)
+    return path
+
+
+@pytest.mark.parametrize("connectivity", [6, 26])
+def test_the_plain_python_walk_takes_the_numpy_walks_steps(connectivity):
+    from gcs.graph import dijkstra
+    from gcs.trajectory.search import _walk
+    rng = np.random.default_rng(connectivity)
+    for trial in range(40):
+        shape = tuple(int(v) for v in rng.integers(3, 14, 3))
+        free = rng.random(shape) > rng.uniform(0.0, 0.35)
+        g = cube_graph(free, connectivity)
+        n = g.cells.shape[0]
+        if n < 2:
+            continue
+        for _ in range(5):
+            s, t = (int(v) for v in rng.integers(0, n, 2))
+            dist = dijkstra(g.csr, t, directed=True)
+            if np.isfinite(dist[s]):
+                assert _walk(g, dist, s, t) == _numpy_walk(g, dist, s, t)

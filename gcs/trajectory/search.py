@@ -24,6 +24,7 @@ tie-break (see :func:`shortest_path`).
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -179,28 +180,44 @@ def shortest_path(free, start, goal, connectivity: int | None = None, *,
             f"{labels[1]} at cell {tuple(int(v) for v in g.cells[t])} is unreachable from {labels[0]} at "
             f"cell {tuple(int(v) for v in g.cells[s])} {_where(g)}: obstacles, no-fly zones or the "
             "altitude band wall it in; move it or widen the band")
-    offsets = g.offsets
-    rank_lut = np.full(27, 99, dtype=np.int64)
-    rank_lut[(offsets + 1) @ np.array([9, 3, 1])] = np.arange(len(offsets))
-    indptr, indices, data = g.csr.indptr, g.csr.indices, g.csr.data
-    a = g.cells[s].astype(float)
-    u = g.cells[t] - a
-    u = u / max(np.linalg.norm(u), 1e-300)
-    path = [s]
-    cur, prev_rank = s, -1
+    return g.cells[np.array(_walk(g, dist, s, t))].copy()
+
+
+def _walk(g: CubeGraph, dist: np.ndarray, s: int, t: int) -> list[int]:
+    """The nodes of :func:`shortest_path` from s to t down the distance field ``dist`` (to t), its
+    tie-break step by step in plain Python floats (a few µs a step instead of numpy calls on
+    arrays of six).  The distance to the straight line is the same sum as numpy's but for the
+    last bits of a dot product, which the 1e-9 tolerance absorbs (``tests/test_search.py``
+    checks the paths against the numpy walk)."""
+    rank_of = {tuple(o): r for r, o in enumerate(g.offsets.tolist())}
+    ip, ix, wd, cells = g.csr.indptr, g.csr.indices, g.csr.data, g.cells
+    a = cells[s].astype(float)
+    u = cells[t] - a
+    ux, uy, uz = (u / max(np.linalg.norm(u), 1e-300)).tolist()
+    ax, ay, az = a.tolist()
+    path, cur, prev_rank = [s], s, -1
+    cx, cy, cz = cells[s].tolist()
     while cur != t:
-        nb = indices[indptr[cur]:indptr[cur + 1]]
-        w = data[indptr[cur]:indptr[cur + 1]]
-        tol = 1e-9 * max(1.0, dist[cur])
-        cand = nb[np.abs(dist[nb] + w - dist[cur]) <= tol]
-        ranks = rank_lut[(g.cells[cand] - g.cells[cur] + 1) @ np.array([9, 3, 1])]
-        rel = g.cells[cand] - a
-        off = np.linalg.norm(rel - (rel @ u)[:, None] * u[None, :], axis=1)   # off the straight line
-        near = off <= off.min() + 1e-9
-        ranks = np.where(near, ranks, 99)
-        pick = int(np.flatnonzero(ranks == prev_rank)[0]) if prev_rank in ranks else int(np.argmin(ranks))
-        cur, prev_rank = int(cand[pick]), int(ranks[pick])
+        lo, hi = int(ip[cur]), int(ip[cur + 1])
+        nb = ix[lo:hi]
+        dc = float(dist[cur])
+        tol = 1e-9 * max(1.0, dc)
+        cand = [v for v, w, d in zip(nb.tolist(), wd[lo:hi].tolist(), dist[nb].tolist()) if abs(d + w - dc) <= tol]
+        cc = cells[cand].tolist()
+        ranks, offs = [], []
+        for x, y, z in cc:
+            ranks.append(rank_of.get((x - cx, y - cy, z - cz), 99))
+            rx, ry, rz = x - ax, y - ay, z - az
+            dot = rx * ux + ry * uy + rz * uz
+            ex, ey, ez = rx - dot * ux, ry - dot * uy, rz - dot * uz
+            offs.append(math.sqrt(ex * ex + ey * ey + ez * ez))      # off the straight line
+        near = min(offs) + 1e-9
+        ranks = [r if o <= near else 99 for r, o in zip(ranks, offs)]
+        pick = ranks.index(prev_rank) if prev_rank in ranks else ranks.index(min(ranks))
+        cur, prev_rank = cand[pick], ranks[pick]
+        cx, cy, cz = cc[pick]
         path.append(cur)
+    return path
     return g.cells[np.array(path)].copy()
 
 
