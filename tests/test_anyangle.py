@@ -30,3 +30,14 @@ def test_blocked_segments_are_those_an_strtree_of_the_shrunk_zones_finds():
 def test_a_graph_without_zones_blocks_nothing():
     vg = visibility_graph([])
     assert not vg.blocked(np.zeros((3, 2)), np.ones((3, 2))).any() and not vg.inside([0.0, 0.0])
+
+
+def test_the_tangent_matrix_is_the_pairwise_tangent_test():
+    from gcs.trajectory.anyangle import _tangent_at, _tangent_matrix
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        n = int(rng.integers(2, 60))
+        v, prv, nxt = (np.round(rng.uniform(0, 50, (n, 2)), int(rng.integers(0, 3))) for _ in range(3))
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        want = _tangent_at(v[i.ravel()], prv[i.ravel()], nxt[i.ravel()], v[j.ravel()]).reshape(n, n)
+        assert np.array_equal(_tangent_matrix(v, prv, nxt), want)

@@ -71,6 +71,18 @@ def _tangent_at(v, prv, nxt, other) -> np.ndarray:
     return s1 * s2 >= 0
 
 
+def _tangent_matrix(v, prv, nxt) -> np.ndarray:
+    """(V, V): whether the line v[i] → v[j] is tangent at corner i (:func:`_tangent_at` for every pair,
+    the same products, by broadcasting instead of gathering the pairs)."""
+    dx, dy = v[None, :, 0] - v[:, None, 0], v[None, :, 1] - v[:, None, 1]
+    out = None
+    for c in (prv, nxt):
+        cx, cy = (c[:, 0] - v[:, 0])[:, None], (c[:, 1] - v[:, 1])[:, None]
+        side = np.sign(dx * cy - dy * cx)
+        out = side if out is None else out * side
+    return out >= 0
+
+
 @dataclass(frozen=True)
 class VisibilityGraph:
     """Convex corners of the zones and the bitangent segments between them that enter no zone."""
@@ -119,9 +131,8 @@ def visibility_graph(zones) -> VisibilityGraph:
     vg = VisibilityGraph(zones, pts, prv, nxt, sparse.empty((n, n)), shrunk)
     if n < 2:
         return vg
-    i, j = np.triu_indices(n, 1)
-    ok = _tangent_at(pts[i], prv[i], nxt[i], pts[j]) & _tangent_at(pts[j], prv[j], nxt[j], pts[i])
-    i, j = i[ok], j[ok]
+    tan = _tangent_matrix(pts, prv, nxt)
+    i, j = np.nonzero(np.triu(tan & tan.T, 1))       # the pairs i < j tangent at both ends, row by row
     free = ~vg.blocked(pts[i], pts[j])
     i, j = i[free], j[free]
     w = np.hypot(*(pts[i] - pts[j]).T)
