@@ -10,10 +10,11 @@ Within **one** time budget for the whole search (``deploy.time_limit_s``):
 1. **greedy** (each step the candidate serving the most GUs not yet served), then
    **local search**: try one HP fewer by 1-swaps that raise the number served, until
    it reaches ``need`` or no swap helps (the incumbent, an upper bound);
-2. a **lower bound** from the LP relaxation's dual: for any GU weights u ≥ 0,
-   ``Σ (need largest u_m) − Σ_c max(0, Σ_{m∈c} u_m − 1)`` bounds the LP optimum, hence
-   the fewest HPs, from below; subgradient ascent (Held & Karp 1971 style, Polyak
-   steps) raises it, starting from u_m = 1 / (largest candidate serving m);
+2. a **lower bound** from the Lagrangian relaxation of the cover constraints (:func:`dual_bound`):
+   for any GU weights u ≥ 0, ``Σ (need smallest u_m) − Σ_c max(0, Σ_{m∈c} u_m − 1)``
+   bounds the LP optimum, hence the fewest HPs, from below; subgradient ascent (Held &
+   Karp 1971 style, Polyak steps) raises it, starting from u_m = 1 / (largest candidate
+   serving m);
 3. **exact** where tractable (at most :data:`MILP_NONZEROS` incidences): the integer
    programme of :func:`gcs.deploy_methods.exact_fewest` (HiGHS) with the time left,
    which proves the optimum or returns its incumbent and dual bound; its bound on the
@@ -270,10 +271,24 @@ def max_cover(sets, n: int, budget: Budget) -> np.ndarray:
 
 def dual_bound(a: CSR, need: int, budget: Budget, upper: float, iterations: int = BOUND_ITERATIONS,
                at: CSR | None = None) -> float:
-    """A lower bound of the partial-cover LP (module docstring) by subgradient ascent on the GU weights.
+    """A lower bound of the partial-cover LP by subgradient ascent on the GU weights u ≥ 0.
+
+    The programme: min Σ_c x_c  s.t.  y_m ≤ Σ_{c∋m} x_c (GU m served only if a chosen
+    candidate serves it),  Σ_m y_m ≥ need,  x, y ∈ [0, 1] (or {0, 1}).  Relaxing the cover
+    constraints with multipliers u_m ≥ 0 (adding u_m (y_m − Σ_{c∋m} x_c) ≤ 0 to the objective):
+
+        L(u) = min over x ∈ [0,1]^C, y ∈ [0,1]^M with Σ y ≥ need of  Σ_c x_c (1 − Σ_{m∈c} u_m) + Σ_m u_m y_m
+             = Σ (need smallest u_m) − Σ_c max(0, Σ_{m∈c} u_m − 1)  ≤  LP optimum  ≤  fewest HPs:
+
+    the x term is least with x_c = 1 exactly where c's GUs weigh more than 1; the y term, with
+    u ≥ 0 and at least ``need`` units of y to place, with y = 1 on the ``need`` *smallest* u
+    (the largest, as this once said, is the Lagrangian maximised over y: no bound, it could exceed
+    the optimum).  max_u L(u) is the LP optimum (LP duality); a subgradient at u is
+    1[m among those need] − #{c ∋ m : Σ_{m∈c} u_m > 1}.
 
     Deterministic: at most ``iterations`` steps, stopping early when the bound reaches the
-    incumbent or the step vanishes; only an expired budget cuts it shorter."""
+    incumbent or the step vanishes; only an expired budget cuts it shorter.  ``a`` is a 0/1 matrix
+    (:func:`_csr`)."""
     c_n, m = a.shape
     if need <= 0 or c_n == 0:
         return 0.0
@@ -282,11 +297,12 @@ def dual_bound(a: CSR, need: int, budget: Budget, upper: float, iterations: int 
     biggest = np.zeros(m)                                          # size of the largest set serving m
     np.maximum.at(biggest, at.row_ids(), size[at.indices])
     u = np.where(biggest > 0, 1.0 / np.maximum(biggest, 1.0), 0.0)   # 1 / largest set serving m: feasible
+    rows, cols = a.row_ids(), a.indices                            # once: a @ u without rebuilding them
     best, lam, stall = -np.inf, 1.0, 0
     for _ in range(iterations):
-        load = a @ u
-        top = np.argpartition(-u, need - 1)[:need] if need < m else np.arange(m)
-        value = float(u[top].sum() - np.maximum(load - 1.0, 0.0).sum())
+        load = np.bincount(rows, weights=u[cols] * a.data, minlength=c_n)   # a @ u, bit for bit
+        low = np.argpartition(u, need - 1)[:need] if need < m else np.arange(m)   # the need smallest u
+        value = float(u[low].sum() - np.maximum(load - 1.0, 0.0).sum())
         if value > best + 1e-9:
             best, stall = value, 0
         else:
@@ -295,8 +311,9 @@ def dual_bound(a: CSR, need: int, budget: Budget, upper: float, iterations: int 
                 lam, stall = lam / 2.0, 0
         if best >= upper - 1.0 + 1e-6 or lam < 1e-4 or budget.expired():
             break
-        g = -(at @ (load > 1.0).astype(float))
-        g[top] += 1.0
+        over = np.flatnonzero(load > 1.0)        # −(candidates over 1 serving m): counts, exact in any order
+        g = -(a.rows(over).col_sums() if 2 * len(over) < c_n else at @ (load > 1.0).astype(float))
+        g[low] += 1.0
         g[(u <= 0) & (g < 0)] = 0.0
         norm = float(g @ g)
         if norm == 0:

@@ -1,7 +1,9 @@
 """gcs.hp_search's numerical core as it was on scipy.sparse (commit 4f6be82): the reference of tests/test_sparse.py.
 
 Those functions copied verbatim (docstrings cut), so that the port to :mod:`gcs.sparse` is checked
-against the code it replaced, on the same inputs, for equal answers bit for bit.
+against the code it replaced, on the same inputs, for equal answers bit for bit.  One exception:
+``dual_bound`` carries the later fix of its Lagrangian value (the ``need`` *smallest* GU weights, not
+the largest, which could exceed the optimum), so that the port is still compared with it.
 """
 
 from __future__ import annotations
@@ -149,8 +151,8 @@ def dual_bound(a: sp.csr_matrix, need: int, budget: Budget, upper: float, iterat
     best, lam, stall = -np.inf, 1.0, 0
     for _ in range(iterations):
         load = a @ u
-        top = np.argpartition(-u, need - 1)[:need] if need < m else np.arange(m)
-        value = float(u[top].sum() - np.maximum(load - 1.0, 0.0).sum())
+        low = np.argpartition(u, need - 1)[:need] if need < m else np.arange(m)   # fixed: was the need largest
+        value = float(u[low].sum() - np.maximum(load - 1.0, 0.0).sum())
         if value > best + 1e-9:
             best, stall = value, 0
         else:
@@ -160,7 +162,7 @@ def dual_bound(a: sp.csr_matrix, need: int, budget: Budget, upper: float, iterat
         if best >= upper - 1.0 + 1e-6 or lam < 1e-4 or budget.expired():
             break
         g = -np.asarray(at @ (load > 1.0).astype(float)).ravel()
-        g[top] += 1.0
+        g[low] += 1.0
         g[(u <= 0) & (g < 0)] = 0.0
         norm = float(g @ g)
         if norm == 0:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import linprog
 
 from gcs import deploy as deploy_mod
 from gcs import hp_search as hs
@@ -52,6 +54,114 @@ def test_the_bound_never_exceeds_the_optimum_and_the_answer_serves_enough(inst, 
     assert rep.optimal == (rep.lower_bound == rep.hps)
     if milp:
         assert rep.optimal and rep.hps == best
+
+
+def _lp_fewest(sets: np.ndarray, need: int) -> float:
+    """The LP relaxation's optimum, by scipy's linprog: min Σ x  s.t.  y_m ≤ Σ_{c∋m} x_c, Σ y ≥ need,
+    x ≥ 0, 0 ≤ y ≤ 1 (independent of gcs.hp_search)."""
+    c, m = sets.shape
+    cover = np.hstack([-sets.T.astype(float), np.eye(m)])                     # y_m − Σ_{c∋m} x_c ≤ 0
+    count = np.concatenate([np.zeros(c), -np.ones(m)])[None, :]               # −Σ y ≤ −need
+    res = linprog(np.concatenate([np.ones(c), np.zeros(m)]), A_ub=np.vstack([cover, count]),
+                  b_ub=np.concatenate([np.zeros(m), [-need]]), bounds=[(0, None)] * c + [(0, 1)] * m,
+                  method="highs")
+    assert res.status == 0, res.message
+    return float(res.fun)
+
+
+def _without_milp(run):
+    old = hs.MILP_NONZEROS
+    hs.MILP_NONZEROS = -1
+    try:
+        return run()
+    finally:
+        hs.MILP_NONZEROS = old
+
+
+#: a partial cover (8 GUs, 7 needed) where the bound with the need *largest* weights came out 2.33–3.0 (3):
+#: "3 HPs, proven optimal", though candidates 3 and 4 serve 7 GUs and the LP optimum is 2
+TWO_HP_SETS = [[], [1, 7], [0, 2, 3, 4], [1, 2, 3, 7], [4, 5, 6]]
+
+
+def _dense(sets, m: int) -> np.ndarray:
+    out = np.zeros((len(sets), m), dtype=bool)
+    for c, gus in enumerate(sets):
+        out[c, gus] = True
+    return out
+
+
+def test_the_bound_stays_at_or_below_the_lp_optimum_where_the_heuristic_misses_the_two_hp_cover():
+    sets = _dense(TWO_HP_SETS, 8)
+    assert _lp_fewest(sets, 7) == pytest.approx(2.0) and _brute_fewest(sets, 7) == 2
+    for upper in (2.0, 3.0, 4.0, 5.0, 8.0):
+        assert hs.dual_bound(hs._csr(sets), 7, hs.Budget(1e9), upper) <= 2.0 + 1e-9, upper
+    chosen, rep = _without_milp(lambda: hs.fewest_cover(sets, 7, 5, hs.Budget(30.0)))
+    assert rep.lower_bound <= 2 and sets[chosen].any(axis=0).sum() >= 7
+    assert rep.optimal == (rep.hps == 2)          # "optimal" only if the heuristic found the 2-HP cover
+    chosen, rep = hs.fewest_cover(sets, 7, 5, hs.Budget(30.0))
+    assert rep.optimal and rep.hps == len(chosen) == 2 and rep.lower_bound == 2
+
+
+def _random_instance(rng):
+    """A small random partial cover: 1–8 candidates, 1–12 GUs, density 0.1–0.7, every GU coverable."""
+    c, m = int(rng.integers(1, 9)), int(rng.integers(1, 13))
+    sets = rng.random((c, m)) < rng.uniform(0.1, 0.7)
+    sets[rng.integers(0, c)] |= ~sets.any(axis=0)
+    return sets, int(rng.integers(1, m + 1))
+
+
+def test_the_bound_never_exceeds_the_lp_optimum_on_random_small_instances():
+    rng = np.random.default_rng(20240607)
+    tight = 0
+    for _ in range(300):
+        sets, need = _random_instance(rng)
+        lp = _lp_fewest(sets, need)
+        a = hs._csr(sets)
+        heur = hs.heuristic_cover(a, need, sets.shape[0], hs.Budget(1e9))
+        for upper in (len(heur), len(heur) + 1.0, float(sets.shape[0] + 1)):
+            bound = hs.dual_bound(a, need, hs.Budget(1e9), upper)
+            assert bound <= lp + 1e-9, (sets.astype(int).tolist(), need, upper, bound, lp)
+            tight += upper == len(heur) and math.ceil(bound - 1e-6) == math.ceil(lp - 1e-6)
+    assert tight >= 290, tight          # and, rounded up, it is mostly as good as the LP itself
+
+
+@settings(max_examples=100, deadline=None)
+@given(instances())
+def test_the_bound_never_exceeds_the_lp_optimum(inst):
+    sets, need = inst
+    lp = _lp_fewest(sets, need)
+    a = hs._csr(sets)
+    for upper in (1.0, 2.0, 3.0, float(sets.shape[0] + 1)):
+        assert hs.dual_bound(a, need, hs.Budget(1e9), upper) <= lp + 1e-9
+
+
+def _demanding_instance(rng):
+    """Sparser sets (4–9 candidates, 6–12 GUs, density 0.15–0.5) and at least half the GUs needed: the
+    heuristic misses the fewest HPs about once in 100, and the old bound then often claimed it optimal."""
+    c, m = int(rng.integers(4, 10)), int(rng.integers(6, 13))
+    sets = rng.random((c, m)) < rng.uniform(0.15, 0.5)
+    sets[rng.integers(0, c)] |= ~sets.any(axis=0)
+    return sets, int(rng.integers((m + 1) // 2, m + 1))
+
+
+def test_a_cover_claimed_optimal_is_the_fewest_by_brute_force():
+    rng = np.random.default_rng(7)
+    claimed = missed = 0
+    for k in range(1000):
+        sets, need = _demanding_instance(rng)
+        best = _brute_fewest(sets, need)
+        for milp in (False, True) if k % 10 == 0 else (False,):
+            run = lambda: hs.fewest_cover(sets, need, sets.shape[0], hs.Budget(30.0))  # noqa: E731
+            chosen, rep = run() if milp else _without_milp(run)
+            assert rep.lower_bound <= best <= rep.hps == len(chosen)
+            assert sets[chosen].any(axis=0).sum() >= need
+            assert rep.optimal == (rep.lower_bound == rep.hps)
+            if rep.optimal:
+                assert rep.hps == best, (sets.astype(int).tolist(), need, rep)
+            claimed += rep.optimal and not milp
+            missed += rep.hps > best
+    assert missed > 0, "the heuristic found every optimum: the test shows nothing"
+    assert claimed >= 900, claimed      # the bound alone proves most of them
 
 
 def test_the_sparse_coverage_matrix_is_the_dense_one():
