@@ -265,20 +265,18 @@ def _transits_clear(firsts, lasts, spots, formation, need_m: float) -> np.ndarra
     return ~np.any((gap < need_m - 1e-5) & higher[None], axis=(1, 2))
 
 
-def _screened_cuts(way, spots, formation):
+def _screened_cuts(way, spots, formation, need_m: float | None = None):
     """(track, hp_vertex) of every cut of ``way`` (:func:`gcs.trajectory.flown.tour_cuts`'s, in its
     order) whose transits pass :func:`_transits_clear`; the others are never built."""
     from .trajectory.flown import TourCuts
     cuts = TourCuts(way)
-    spans = [(a_m, b_m, span) for a_m in _CUTS_M for b_m in _CUTS_M
-             if (span := cuts.span(a_m, b_m)) is not None]
-    if not spans:
+    ia, ib, a, b = cuts.spans(_CUTS_M, _CUTS_M)
+    if not len(ia):
         return
-    starts, ends = cuts.at_many([sp[0] for _a, _b, sp in spans]), cuts.at_many([sp[1] for _a, _b, sp in spans])
-    ok = _transits_clear(starts, ends, spots, formation, _row_spacing_m(spots, formation))
-    for (a_m, b_m, _span), keep in zip(spans, ok):
-        if keep:
-            yield cuts.cut(a_m, b_m)
+    need = _row_spacing_m(spots, formation) if need_m is None else need_m
+    ok = _transits_clear(cuts.at_many(a), cuts.at_many(b), spots, formation, need)
+    for i, j in zip(ia[ok].tolist(), ib[ok].tolist()):
+        yield cuts.cut(_CUTS_M[i], _CUTS_M[j])
 
 
 def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Callable):
@@ -341,9 +339,16 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         return [] if fixed else [(row, tour) for row, tour in _arm_rows(
             formation, cfg.swarm, radial[r], tour_from, (float(reach.min()), float(reach.max()))) if clear(row, room)]
 
+    need: dict[int, tuple] = {}
+
+    def spacing(spots):  # _row_spacing_m, once per row (kept with it: its id is not reused while cached)
+        if id(spots) not in need:
+            need[id(spots)] = (spots, _row_spacing_m(spots, formation))
+        return need[id(spots)][1]
+
     def cuts():         # the tour from the head's spot, the transits along its first and last segments
         for spots, way in _shortest_first(rows, arm_rows):
-            for cut in _screened_cuts(way, spots, formation):
+            for cut in _screened_cuts(way, spots, formation, spacing(spots)):
                 yield way.order, cut, spots
 
     def joins():        # its first and last legs replaced by joins to the row's inner side
@@ -362,11 +367,9 @@ def exact_flight(site, cfg, formation, route: Route, hps_m: np.ndarray, fly: Cal
         for _r, _k, spots in sorted(out, key=lambda c: c[:2]):
             yield home.order, (home.track_m, home.hp_vertex), spots
 
-    tries, need = 0, {}
+    tries = 0
     for order, (track, hp_vertex), spots in itertools.chain(cuts(), joins(), homes()):
-        if id(spots) not in need:        # the row kept with it: its id is not reused while cached
-            need[id(spots)] = (spots, _row_spacing_m(spots, formation))
-        if not _columns_clear(track, spots, formation, need[id(spots)][1]):
+        if not _columns_clear(track, spots, formation, spacing(spots)):
             continue
         flown = dataclasses.replace(route, order=(0,) + tuple(int(v) + 1 for v in order), polyline_m=_ro(track),
                                     hp_vertex=tuple(hp_vertex), flown="exact", grid_order=route.order)

@@ -183,3 +183,17 @@ def test_the_transit_screen_never_refuses_a_flight_the_column_screen_lets_throug
     assert ok.shape == (1,)
     if _columns_clear(track, spots, f, need):
         assert ok[0]
+
+
+@settings(max_examples=40, deadline=None)
+@given(start=st.tuples(st.floats(-300, 0), st.floats(-200, 200)),
+       hp=st.tuples(st.floats(250, 600), st.floats(-300, 300)),
+       cuts=st.lists(st.sampled_from([0.0, 1.0, 40.0, 80.0, 120.0, 160.0, 220.0, 300.0, 5000.0]), min_size=1,
+                     max_size=7, unique=True))
+def test_the_spans_of_every_cut_at_once_are_those_of_each_cut(start, hp, cuts):
+    from gcs.trajectory.flown import TourCuts
+    vg = visibility_graph([shapely.box(100.0, -50.0, 200.0, 50.0)])
+    tc = TourCuts(flown_tour(vg, start, np.array([hp]), 150.0))
+    want = [(i, j, *sp) for i, a in enumerate(cuts) for j, b in enumerate(cuts) if (sp := tc.span(a, b)) is not None]
+    ia, ib, a, b = tc.spans(cuts, cuts)
+    assert list(zip(ia.tolist(), ib.tolist(), a.tolist(), b.tolist())) == want

@@ -167,6 +167,18 @@ class TourCuts:
             return None
         return a, b
 
+    def spans(self, starts_m, ends_m) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`span` for every start × end at once: (start index, end index, start m, end m) of those
+        that are not None, starts outer, ends inner (the same comparisons on the same floats)."""
+        s = self.s
+        a = np.asarray(starts_m, dtype=float)[:, None]
+        b = (s[-1] - np.asarray(ends_m, dtype=float))[None, :]
+        ok = ~((a > s[1] + 1e-9) | (b < s[-2] - 1e-9))
+        if self.hp_range is not None:
+            ok &= ~((a > self.hp_range[0] - 1.0) | (b < self.hp_range[1] + 1.0))
+        ia, ib = np.nonzero(ok)
+        return ia, ib, a[ia, 0], b[0, ib]
+
     def at(self, d: float) -> np.ndarray:
         """The point ``d`` metres along the tour."""
         s, xy = self.s, self.xy
