@@ -12,10 +12,12 @@ Prints, best and median of ``--repeat`` fresh ``python -m gcs`` processes (wall 
 
 then what it is made of, each in fresh processes too:
 
-* ``floor: numpy scipy.sparse shapely pyproj pymavlink``: importing just the third-party
-  packages a plan cannot do without (numpy; scipy.sparse for dijkstra; shapely and pyproj for the
-  geometry; pymavlink's enums for the mission items), the floor under any ``gcs plan`` built on
-  them (QLUTP*'s kernels are C, loaded with ctypes: a default plan imports no numba);
+* ``floor: numpy shapely pymavlink, PROJ's and HiGHS's compiled parts``: importing just the
+  third-party code a plan cannot do without, the way the plan imports it: numpy; shapely for the
+  geometry; pymavlink's common dialect for the MAVLink enums; pyproj's compiled transformer
+  without ``pyproj/__init__`` (``gcs/_proj.py``) and SciPy's HiGHS without ``scipy/__init__``
+  (``gcs/_scipy_parts.py``); ctypes for the C kernels (QLUTP* and Dijkstra are C, so a default
+  plan imports neither numba nor ``scipy.sparse``) — the floor under any ``gcs plan`` built on them;
 * ``all of a plan's imports``: every module ``gcs plan`` imports, before it plans anything;
 
 and the top-level packages by import time (``python -X importtime``) and the machine's load
@@ -47,8 +49,9 @@ PAPER = ROOT / "examples" / "paper_site.geojson"
 ENV = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 ENV.pop("PYTHONDONTWRITEBYTECODE", None)        # a warm bytecode cache, as an installed gcs has
 #: the third-party imports no gcs plan can do without (see the module doc)
-FLOOR = ("import numpy, scipy.sparse, shapely, pyproj; "
-         "from pymavlink.dialects.v20 import ardupilotmega")
+FLOOR = ("import numpy, shapely, ctypes; from pymavlink.dialects.v20 import common; "
+         "from gcs._proj import from_pipeline; from gcs._scipy_parts import highs_core; "
+         "from_pipeline('+proj=noop'); highs_core()")
 #: every module a default gcs plan imports before it plans (gcs.commands.plan imports the rest lazily)
 PLAN_IMPORTS = ("import gcs.cli, gcs.commands.plan, gcs.plan, gcs.site, gcs.writer, gcs.output, "
                 "gcs.mission.templates")
@@ -95,7 +98,7 @@ def main() -> None:
         cases = [("python -c pass", [sys.executable, "-c", "pass"], None),
                  ("gcs --version", [*gcs, "--version"], None),
                  ("gcs --help", [*gcs, "--help"], 0.3),
-                 ("floor: numpy scipy.sparse shapely pyproj pymavlink", [sys.executable, "-c", FLOOR], None),
+                 ("floor: numpy shapely pymavlink, PROJ's and HiGHS's compiled parts", [sys.executable, "-c", FLOOR], None),
                  ("all of a plan's imports", [sys.executable, "-c", PLAN_IMPORTS], None),
                  ("gcs plan, paper example, warm JIT cache", plan, 0.6)]
         print(f"{'what':<58} {'best':>7} {'median':>7}  target")
