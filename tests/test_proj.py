@@ -14,18 +14,13 @@ from pyproj import Transformer
 
 from gcs import _proj
 from gcs.geo import LocalFrame, frame_pipelines
+from tests.test_startup import _run
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "examples" / "paper_site.geojson"
 #: what pyproj/__init__ drags in and a plan does not need
 HEAVY = ("pyproj.network", "pyproj.sync", "pyproj._show_versions", "pyproj.transformer", "pyproj.database",
          "pyproj.crs.crs", "urllib.request", "http.client", "importlib.metadata", "email")
-
-
-def _run(code: str) -> str:
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert p.returncode == 0, p.stderr
-    return p.stdout.strip()
 
 
 def test_a_default_plan_imports_none_of_pyprojs_network_sync_or_metadata(tmp_path):

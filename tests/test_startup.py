@@ -18,11 +18,12 @@ PAPER = ROOT / "examples" / "paper_site.geojson"
 
 #: loaded by none of the default plan's steps (SciPy's heavy packages and its own __init__, numpy.ma,
 #: K-means, plotting, terrain following, pyproj's network code (tests/test_proj.py), pymavlink's
-#: ardupilotmega dialect (gcs.mission.items writes common's constants, the same values))
+#: ardupilotmega dialect (gcs.mission.items writes common's constants, the same values)), numba and
+#: scipy.sparse (QLUTP*'s kernels and Dijkstra are C: gcs/trajectory/_native.py)
 NOT_FOR_A_PLAN = ("scipy.optimize", "scipy.linalg", "scipy.sparse.linalg", "scipy.special", "scipy.fft",
                   "scipy._lib", "numpy.ma", "sklearn", "matplotlib", "joblib", "rasterio", "mavsdk",
                   "gcs.terrain_follow", "pyproj.network", "urllib.request",
-                  "pymavlink.dialects.v20.ardupilotmega")
+                  "pymavlink.dialects.v20.ardupilotmega", "numba", "llvmlite", "scipy.sparse")
 
 
 def _run(code: str) -> str:
