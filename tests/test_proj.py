@@ -23,13 +23,21 @@ HEAVY = ("pyproj.network", "pyproj.sync", "pyproj._show_versions", "pyproj.trans
          "pyproj.crs.crs", "urllib.request", "http.client", "importlib.metadata", "email")
 
 
+def _heavy() -> tuple[str, ...]:
+    """HEAVY, less what numba itself imports (importlib.metadata, email) when no C compiler builds the
+    native kernels and numba's run instead."""
+    from gcs.trajectory import _native
+    return HEAVY if _native.library() is not None else tuple(m for m in HEAVY if m not in ("importlib.metadata",
+                                                                                          "email"))
+
+
 def test_a_default_plan_imports_none_of_pyprojs_network_sync_or_metadata(tmp_path):
     out = _run("import sys\n"
                "from gcs.cli import main\n"
                f"rc = main(['plan', '--area', {str(PAPER)!r}, '--out', {str(tmp_path / 'plan')!r}, '--quiet'])\n"
                "import gcs.geo\n"
                f"print(rc, type(gcs.geo.LocalFrame(0.0, 0.0)._fwd).__name__, "
-               f"sorted(m for m in {HEAVY!r} if m in sys.modules))\n")
+               f"sorted(m for m in {_heavy()!r} if m in sys.modules))\n")
     assert out == "0 Pipeline []"
     assert (tmp_path / "plan" / "manifest.json").is_file()
 
