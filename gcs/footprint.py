@@ -61,8 +61,12 @@ def served_matrix(users_xy: np.ndarray, stations_m: np.ndarray, d_jm: float, use
     st = np.asarray(stations_m, dtype=float)
     st = st.reshape(-1, st.shape[-2], 3) if st.ndim >= 2 else st.reshape(-1, 1, 3)
     p, s = st.shape[:2]
-    out = np.zeros((p, users.shape[0]), dtype=bool)
     d2max = float(d_jm) ** 2
+    from .trajectory._native import kernels
+    native = kernels() if p and s and users.shape[0] else None
+    if native is not None:              # the same sums in C (gcs/trajectory/_served.c)
+        return native.served_matrix(st, users, up, d2max)
+    out = np.zeros((p, users.shape[0]), dtype=bool)
     step = max(1, _CHUNK // max(users.shape[0] * s, 1))
     for a in range(0, p, step):
         c = st[a:a + step]

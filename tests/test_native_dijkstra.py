@@ -1,5 +1,6 @@
 """The C Dijkstra (gcs/trajectory/_dijkstra.c) answers as SciPy's: the same distances bit for bit, the
-same predecessors on real-valued weights, and valid shortest-path predecessors on tie-heavy ones."""
+same predecessors on real-valued weights, and valid shortest-path predecessors on tie-heavy ones; the
+C served matrix (_served.c) answers as numpy's expression."""
 
 from __future__ import annotations
 
@@ -65,3 +66,22 @@ def test_gcs_kernels_numba_keeps_scipys_dijkstra(monkeypatch):
         assert graph.implementation() is not _native.dijkstra
     finally:
         graph.use(None)
+
+
+def test_the_served_matrix_in_c_is_numpys_bit_for_bit(monkeypatch):
+    from gcs.footprint import served_matrix
+    rng = np.random.default_rng(11)
+    for trial in range(60):
+        p, s, m = (int(v) for v in rng.integers(1, 30, 3))
+        st = rng.uniform(-50, 150, (p, s, 3))
+        users = rng.uniform(-50, 150, (m, 2))
+        if trial % 3 == 0:                              # on the grid: distances exactly d_jm happen
+            st, users = np.round(st / 10) * 10, np.round(users / 10) * 10
+        st[rng.random((p, s)) < 0.15] = np.nan          # stations that serve nobody
+        up = rng.uniform(-3, 3, m) if trial % 2 else None
+        d = float(rng.choice([30.0, 50.0, rng.uniform(5, 90)]))
+        monkeypatch.delenv("GCS_KERNELS", raising=False)
+        got = served_matrix(users, st, d, up)
+        monkeypatch.setenv("GCS_KERNELS", "numba")      # the numpy expression
+        want = served_matrix(users, st, d, up)
+        assert got.dtype == want.dtype == np.bool_ and np.array_equal(got, want)

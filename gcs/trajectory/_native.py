@@ -31,8 +31,9 @@ from .mdp import LINE_SCALE
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 SOURCE = os.path.join(_HERE, "_dyna.c")
-#: every C file of the library: QLUTP*'s kernels and Dijkstra (:func:`dijkstra`, for :mod:`gcs.graph`)
-SOURCES = (SOURCE, os.path.join(_HERE, "_dijkstra.c"))
+#: every C file of the library: QLUTP*'s kernels, Dijkstra (:func:`dijkstra`, for :mod:`gcs.graph`) and
+#: :func:`served_matrix` (for :mod:`gcs.footprint`)
+SOURCES = (SOURCE, os.path.join(_HERE, "_dijkstra.c"), os.path.join(_HERE, "_served.c"))
 FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off")
 _ABI = 1                               # ABI_VERSION of _dyna.c
 _lib: ctypes.CDLL | None = None
@@ -48,6 +49,7 @@ _SIGNATURES = {
     "gcs_dyna_abi": [],
     "gcs_dyna_line_scale": [],
     "gcs_dijkstra": [ctypes.c_int32, _P, _P, _P, _P, _P, _P, ctypes.c_int32, _P, _P, _P],
+    "gcs_served_matrix": [_I, _I, _I, _P, _P, _P, _P, _D, _P],
 }
 
 
@@ -140,7 +142,7 @@ def _load(path: str) -> ctypes.CDLL | None:
         lib = ctypes.CDLL(path)
         for name, args in _SIGNATURES.items():
             fn = getattr(lib, name)
-            fn.argtypes, fn.restype = args, (ctypes.c_int if name == "gcs_dijkstra" else _I)
+            fn.argtypes, fn.restype = args, (ctypes.c_int if name in ("gcs_dijkstra", "gcs_served_matrix") else _I)
         if lib.gcs_dyna_abi() != _ABI or lib.gcs_dyna_line_scale() != LINE_SCALE:
             raise OSError("ABI or LINE_SCALE mismatch")
         return lib
@@ -305,3 +307,16 @@ def dijkstra(graph, sources, directed: bool, return_predecessors: bool):
     if rc != 0:
         raise MemoryError("native dijkstra: out of memory")
     return dist, pred
+
+
+def served_matrix(stations: np.ndarray, users: np.ndarray, up: np.ndarray, d2max: float) -> np.ndarray:
+    """(P, M) bool of :func:`gcs.footprint.served_matrix` in C (``_served.c``): ``stations`` (P, S, 3),
+    ``users`` (M, 2), ``up`` (M,), float64."""
+    st = np.ascontiguousarray(stations, dtype=_F8)
+    ux, uy = np.ascontiguousarray(users[:, 0], dtype=_F8), np.ascontiguousarray(users[:, 1], dtype=_F8)
+    upc = np.ascontiguousarray(up, dtype=_F8)
+    p, s = st.shape[:2]
+    out = np.zeros((p, len(ux)), dtype=np.uint8)
+    _lib.gcs_served_matrix(p, s, len(ux), st.ctypes.data, ux.ctypes.data, uy.ctypes.data, upc.ctypes.data,
+                           float(d2max), out.ctypes.data)
+    return out.view(np.bool_)
