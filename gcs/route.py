@@ -253,6 +253,10 @@ def _transits_clear(firsts, lasts, spots, formation, need_m: float) -> np.ndarra
     spots = np.asarray(spots, dtype=float)
     slots = formation.offsets_m[:, :2]
     up = formation.offsets_m[:, 2]
+    from .trajectory._native import kernels
+    native = kernels()
+    if native is not None:              # the same operations in C (gcs/trajectory/_served.c)
+        return native.transits_clear(firsts, lasts, spots, slots, up, need_m)
     above = up[None, :] > up[:, None] + 1e-9                       # (UAV, UAV above it)
     higher = np.vstack([above, above])                              # transit k is UAV k mod n's
     f, la = np.asarray(firsts, dtype=float)[:, None, :], np.asarray(lasts, dtype=float)[:, None, :]

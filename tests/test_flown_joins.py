@@ -197,3 +197,29 @@ def test_the_spans_of_every_cut_at_once_are_those_of_each_cut(start, hp, cuts):
     want = [(i, j, *sp) for i, a in enumerate(cuts) for j, b in enumerate(cuts) if (sp := tc.span(a, b)) is not None]
     ia, ib, a, b = tc.spans(cuts, cuts)
     assert list(zip(ia.tolist(), ib.tolist(), a.tolist(), b.tolist())) == want
+
+
+def test_the_transit_screen_in_c_decides_as_the_numpy_one(monkeypatch):
+    from gcs.route import _row_spacing_m, _transits_clear
+    from gcs.trajectory import _native
+    if _native.library() is None:
+        pytest.skip("no C compiler: the native library cannot be built")
+    rng = np.random.default_rng(2)
+    seen = []
+    for trial in range(80):
+        cfg = SwarmConfig(tails=int(rng.integers(1, 6)), shape=str(rng.choice(["ring", "line", "vee"])))
+        formation = swarm.build_formation(cfg, GRID, R_IJ)
+        spots = swarm.launch_spots(formation, cfg, bearing_deg=float(rng.uniform(0, 360)))
+        m = int(rng.integers(1, 50))
+        firsts = spots[0] + rng.uniform(-300, 300, (m, 2))
+        lasts = spots[0] + rng.uniform(-300, 300, (m, 2))
+        if trial % 4 == 0:                              # along the row: the screen's boundary cases
+            firsts[: m // 2] = spots[0] + (spots[-1] - spots[0]) * rng.uniform(-2, 2, (m // 2, 1))
+        need = _row_spacing_m(spots, formation) * float(rng.choice([0.5, 1.0, 2.0]))
+        monkeypatch.delenv("GCS_KERNELS", raising=False)
+        got = _transits_clear(firsts, lasts, spots, formation, need)
+        monkeypatch.setenv("GCS_KERNELS", "numba")
+        want = _transits_clear(firsts, lasts, spots, formation, need)
+        assert got.dtype == want.dtype == np.bool_ and np.array_equal(got, want)
+        seen += [bool(v) for v in want]
+    assert True in seen and False in seen               # both answers were exercised

@@ -50,6 +50,7 @@ _SIGNATURES = {
     "gcs_dyna_line_scale": [],
     "gcs_dijkstra": [ctypes.c_int32, _P, _P, _P, _P, _P, _P, ctypes.c_int32, _P, _P, _P],
     "gcs_served_matrix": [_I, _I, _I, _P, _P, _P, _P, _D, _P],
+    "gcs_transits_clear": [_I, _I, _P, _P, _P, _P, _P, _D, _P],
 }
 
 
@@ -142,7 +143,7 @@ def _load(path: str) -> ctypes.CDLL | None:
         lib = ctypes.CDLL(path)
         for name, args in _SIGNATURES.items():
             fn = getattr(lib, name)
-            fn.argtypes, fn.restype = args, (ctypes.c_int if name in ("gcs_dijkstra", "gcs_served_matrix") else _I)
+            fn.argtypes, fn.restype = args, (ctypes.c_int if name in ("gcs_dijkstra", "gcs_served_matrix", "gcs_transits_clear") else _I)
         if lib.gcs_dyna_abi() != _ABI or lib.gcs_dyna_line_scale() != LINE_SCALE:
             raise OSError("ABI or LINE_SCALE mismatch")
         return lib
@@ -319,4 +320,15 @@ def served_matrix(stations: np.ndarray, users: np.ndarray, up: np.ndarray, d2max
     out = np.zeros((p, len(ux)), dtype=np.uint8)
     _lib.gcs_served_matrix(p, s, len(ux), st.ctypes.data, ux.ctypes.data, uy.ctypes.data, upc.ctypes.data,
                            float(d2max), out.ctypes.data)
+    return out.view(np.bool_)
+
+
+def transits_clear(firsts, lasts, spots, slots, up, need_m: float) -> np.ndarray:
+    """(m,) bool of :func:`gcs.route._transits_clear` in C (``_served.c``): firsts, lasts (m, 2), spots and
+    slots (n, 2), up (n,)."""
+    f, la = np.ascontiguousarray(firsts, dtype=_F8), np.ascontiguousarray(lasts, dtype=_F8)
+    sp, sl, u = (np.ascontiguousarray(a, dtype=_F8) for a in (spots, slots, up))
+    out = np.zeros(len(f), dtype=np.uint8)
+    _lib.gcs_transits_clear(len(f), len(sp), f.ctypes.data, la.ctypes.data, sp.ctypes.data, sl.ctypes.data,
+                            u.ctypes.data, float(need_m), out.ctypes.data)
     return out.view(np.bool_)
