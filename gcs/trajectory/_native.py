@@ -41,16 +41,18 @@ _tried = False
 _why = ""                              # why the library is not available, for the forced mode's error
 
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
+_C = ctypes.c_int
+#: every exported function: (result type, argument types)
 _SIGNATURES = {
-    "gcs_train_dyna": [_P, _I, _P, _P, _I, _I, _I, _I, _I, _D, _D, _D, _D, _I, _D, _P, _P, _I, _I, _I, _D, _I,
-                       _I, _D, _P, _P, _P, _P, _P, _P, _P, _P],
-    "gcs_rollout_dyna": [_P, _I, _P, _P, _I, _I, _I, _I, _I, _I, _D, _D, _D, _D, _I, _D, _I, _I, _P],
-    "gcs_bfs_steps": [_P, _I, _I, _I, _I, _I, _I],
-    "gcs_dyna_abi": [],
-    "gcs_dyna_line_scale": [],
-    "gcs_dijkstra": [ctypes.c_int32, _P, _P, _P, _P, _P, _P, ctypes.c_int32, _P, _P, _P],
-    "gcs_served_matrix": [_I, _I, _I, _P, _P, _P, _P, _D, _P],
-    "gcs_transits_clear": [_I, _I, _P, _P, _P, _P, _P, _D, _P],
+    "gcs_train_dyna": (_I, [_P, _I, _P, _P, _I, _I, _I, _I, _I, _D, _D, _D, _D, _I, _D, _P, _P, _I, _I, _I, _D, _I,
+                            _I, _D, _P, _P, _P, _P, _P, _P, _P, _P]),
+    "gcs_rollout_dyna": (_I, [_P, _I, _P, _P, _I, _I, _I, _I, _I, _I, _D, _D, _D, _D, _I, _D, _I, _I, _P]),
+    "gcs_bfs_steps": (_I, [_P, _I, _I, _I, _I, _I, _I]),
+    "gcs_dyna_abi": (_I, []),
+    "gcs_dyna_line_scale": (_I, []),
+    "gcs_dijkstra": (_C, [ctypes.c_int32, _P, _P, _P, _P, _P, _P, ctypes.c_int32, _P, _P, _P]),
+    "gcs_served_matrix": (_C, [_I, _I, _I, _P, _P, _P, _P, _D, _P]),
+    "gcs_transits_clear": (_C, [_I, _I, _P, _P, _P, _P, _P, _D, _P]),
 }
 
 
@@ -141,9 +143,9 @@ def _load(path: str) -> ctypes.CDLL | None:
     """The library at path with its functions typed, or None if it is not a valid build of ours."""
     try:
         lib = ctypes.CDLL(path)
-        for name, args in _SIGNATURES.items():
+        for name, (result, args) in _SIGNATURES.items():
             fn = getattr(lib, name)
-            fn.argtypes, fn.restype = args, (ctypes.c_int if name in ("gcs_dijkstra", "gcs_served_matrix", "gcs_transits_clear") else _I)
+            fn.argtypes, fn.restype = args, result
         if lib.gcs_dyna_abi() != _ABI or lib.gcs_dyna_line_scale() != LINE_SCALE:
             raise OSError("ABI or LINE_SCALE mismatch")
         return lib
